@@ -1,0 +1,1 @@
+"""OpenCL rendering under a textured planar light: runtime, LTC tables, geometry and ops."""

@@ -1,0 +1,1 @@
+"""SVBRDF reconstruction: procedural data, the network, losses, training and inference."""
