@@ -1,0 +1,126 @@
+"""Training losses of the paper's Eq. 7: ``L = lambda_pix L_pix + lambda_cadv L_cadv``.
+
+All functions take SVBRDFs as the network returns them and the datasets hold them
+(linear, ``[B, 10, H, W]``, CONVENTIONS s.2) and encode them with
+:func:`reconstruct.encoding.encode_svbrdf` themselves.
+
+Pixel loss on encoded maps
+    ``L_pix`` is the L1 distance of the *encoded* maps (normal ``n*0.5+0.5``, albedos
+    sRGB, roughness linear), averaged per map and then over the four maps. Encoded,
+    because that is the space in which the paper reports its per-map RMSE (and in which
+    maps are stored), every channel then lies in [0, 1] on a common scale, and sRGB puts
+    perceptual weight on dark albedos. Per map, so roughness (one channel) counts as much
+    as the three-channel maps, as it does in the paper's tables.
+
+Conditional Wasserstein loss (Arjovsky et al. 2017) with gradient penalty
+    The critic's value for a sample is the mean of its patch score map. The critic
+    minimises ``E[D(fake)] - E[D(real)] + GP_WEIGHT * E[(|grad D(x_hat)| - 1)^2]``
+    (WGAN-GP, Gulrajani et al. 2017), ``x_hat`` a random per-sample interpolation of the
+    real and fake encoded maps, the gradient taken with respect to the maps only (the
+    conditioning image is the same for both). The generator minimises ``-E[D(fake)]``.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from reconstruct.encoding import MAP_SLICES, encode_svbrdf
+
+GP_WEIGHT = 10.0
+# The paper's section 4.1 weights of Eq. 7.
+PIXEL_WEIGHT = 1.0
+ADVERSARIAL_WEIGHT = 1e-3
+
+
+def map_l1(pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Mean absolute error of each encoded map: ``{"normal", "diffuse", "roughness", "specular"}``."""
+    if pred.shape != target.shape:
+        raise ValueError(f"pred {tuple(pred.shape)} and target {tuple(target.shape)} differ in shape")
+    diff = (encode_svbrdf(pred) - encode_svbrdf(target)).abs()
+    return {name: diff[..., sl, :, :].mean() for name, sl in MAP_SLICES.items()}
+
+
+def pixel_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """``L_pix``: the L1 distance of the encoded maps, the mean of the four per-map means."""
+    terms = map_l1(pred, target)
+    return sum(terms.values()) / len(terms)
+
+
+def _critic_value(critic, image: torch.Tensor, encoded: torch.Tensor) -> torch.Tensor:
+    """Per-sample critic value ``[B]``: the mean of the patch score map."""
+    return critic(image, encoded).flatten(1).mean(1)
+
+
+def gradient_penalty(
+    critic,
+    image: torch.Tensor,
+    real_maps: torch.Tensor,
+    fake_maps: torch.Tensor,
+    weight: float = GP_WEIGHT,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """WGAN-GP term ``weight * mean_b (|d D(image, x_hat_b) / d x_hat_b| - 1)^2`` (a scalar).
+
+    ``x_hat = a * encode(real) + (1 - a) * encode(fake)``, ``a ~ U[0, 1]`` per sample; the
+    graph is kept (``create_graph``) so the term can be minimised with respect to the critic.
+    """
+    real = encode_svbrdf(real_maps).detach()
+    fake = encode_svbrdf(fake_maps).detach()
+    a = torch.rand(real.shape[0], 1, 1, 1, device=real.device, dtype=real.dtype, generator=generator)
+    x_hat = (a * real + (1.0 - a) * fake).requires_grad_(True)
+    value = _critic_value(critic, image, x_hat)
+    (grad,) = torch.autograd.grad(value.sum(), x_hat, create_graph=True)
+    norm = grad.flatten(1).norm(dim=1)
+    return weight * ((norm - 1.0) ** 2).mean()
+
+
+def critic_loss(
+    critic,
+    image: torch.Tensor,
+    real_maps: torch.Tensor,
+    fake_maps: torch.Tensor,
+    gp_weight: float = GP_WEIGHT,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """The critic's loss ``E[D(fake)] - E[D(real)] + GP``; ``fake_maps`` is detached."""
+    fake_maps = fake_maps.detach()
+    d_real = _critic_value(critic, image, encode_svbrdf(real_maps)).mean()
+    d_fake = _critic_value(critic, image, encode_svbrdf(fake_maps)).mean()
+    loss = d_fake - d_real
+    if gp_weight:
+        loss = loss + gradient_penalty(critic, image, real_maps, fake_maps, gp_weight, generator)
+    return loss
+
+
+def generator_adversarial_loss(critic, image: torch.Tensor, fake_maps: torch.Tensor) -> torch.Tensor:
+    """``L_cadv`` for the generator: ``-E[D(image, fake)]``.
+
+    Gradients flow into ``fake_maps`` and also into the critic's parameters: zero the
+    critic's gradients before its own step (or freeze it during the generator step).
+    """
+    return -_critic_value(critic, image, encode_svbrdf(fake_maps)).mean()
+
+
+def generator_loss(
+    critic,
+    image: torch.Tensor,
+    pred: torch.Tensor,
+    target: torch.Tensor,
+    pixel_weight: float = PIXEL_WEIGHT,
+    adversarial_weight: float = ADVERSARIAL_WEIGHT,
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """Eq. 7: ``pixel_weight * L_pix + adversarial_weight * L_cadv``, and the terms as floats.
+
+    ``critic=None`` or ``adversarial_weight=0`` gives the pixel loss alone.
+    """
+    terms = map_l1(pred, target)
+    pix = sum(terms.values()) / len(terms)
+    total = pixel_weight * pix
+    logs = {f"l1_{k}": v.item() for k, v in terms.items()}
+    logs["pixel"] = pix.item()
+    if critic is not None and adversarial_weight:
+        adv = generator_adversarial_loss(critic, image, pred)
+        total = total + adversarial_weight * adv
+        logs["adversarial"] = adv.item()
+    logs["total"] = total.item()
+    return total, logs

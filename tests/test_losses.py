@@ -1,0 +1,131 @@
+"""Tests of reconstruct.losses: the pixel L1 term and the conditional WGAN-GP losses of Eq. 7."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from torch import nn
+
+from reconstruct.encoding import encode_svbrdf
+from reconstruct.losses import (
+    ADVERSARIAL_WEIGHT,
+    GP_WEIGHT,
+    critic_loss,
+    generator_adversarial_loss,
+    generator_loss,
+    gradient_penalty,
+    map_l1,
+    pixel_loss,
+)
+from reconstruct.network import PatchCritic, SVBRDFNet, raw_to_svbrdf
+
+
+def random_svbrdf(b, h, w, seed):
+    g = torch.Generator().manual_seed(seed)
+    return raw_to_svbrdf(torch.randn(b, 10, h, w, generator=g))
+
+
+class LinearCritic(nn.Module):
+    """Score map ``w . maps`` per pixel: its value (the map's mean) has gradient norm ``|w| / sqrt(HW)``."""
+
+    def __init__(self, norm):
+        super().__init__()
+        w = torch.linspace(-1.0, 1.0, 10) + 0.3
+        self.w = nn.Parameter(w / w.norm() * norm)
+
+    def forward(self, image, encoded):
+        return torch.einsum("c,bchw->bhw", self.w, encoded)[:, None]
+
+
+def test_pixel_loss_is_encoded_per_map_l1():
+    a = random_svbrdf(2, 8, 8, 0)
+    assert pixel_loss(a, a).item() == 0.0
+    b = a.clone()
+    b[:, 6] = a[:, 6] * 0.5
+    expected = (a[:, 6] * 0.5).abs().mean().item() / 4  # roughness is linear, one map of four
+    assert math.isclose(pixel_loss(a, b).item(), expected, rel_tol=1e-5)
+    c = a.clone()
+    a[:, 3:6], c[:, 3:6] = 0.02, 0.01  # dark diffuse albedos, 0.01 apart: measured in sRGB
+    terms = map_l1(a, c)
+    srgb = (encode_svbrdf(a)[:, 3:6] - encode_svbrdf(c)[:, 3:6]).abs().mean()
+    assert torch.isclose(terms["diffuse"], srgb)
+    assert terms["diffuse"] > 0.05  # sRGB(0.02) - sRGB(0.01) = 0.055, five times the linear gap
+    assert terms["normal"] == 0 and terms["specular"] == 0
+    with pytest.raises(ValueError):
+        pixel_loss(a, a[:, :, :4])
+
+
+@pytest.mark.parametrize("k", [1.0, 2.0, 3.0])
+def test_gradient_penalty_of_linear_critic_is_analytic(k):
+    h, w = 6, 5
+    critic = LinearCritic(k * math.sqrt(h * w))
+    img = torch.rand(3, 3, h, w)
+    gp = gradient_penalty(critic, img, random_svbrdf(3, h, w, 0), random_svbrdf(3, h, w, 1))
+    assert math.isclose(gp.item(), GP_WEIGHT * (k - 1.0) ** 2, abs_tol=1e-4)
+
+
+def test_gradient_penalty_decreases_under_its_own_optimisation():
+    torch.manual_seed(0)
+    critic = PatchCritic(base_channels=8, n_layers=3)
+    with torch.no_grad():
+        for p in critic.parameters():
+            p.mul_(2.0)
+    img = torch.rand(2, 3, 32, 32)
+    real, fake = random_svbrdf(2, 32, 32, 0), random_svbrdf(2, 32, 32, 1)
+
+    def gp():
+        return gradient_penalty(critic, img, real, fake, generator=torch.Generator().manual_seed(0))
+
+    start = gp()
+    assert start.item() > 1.0
+    opt = torch.optim.Adam(critic.parameters(), lr=1e-2)
+    for _ in range(15):
+        opt.zero_grad()
+        loss = gp()
+        loss.backward()
+        opt.step()
+    assert gp().item() < 0.5 * start.item()
+
+
+def test_critic_loss_value_detaches_fake_and_learns():
+    torch.manual_seed(0)
+    net = SVBRDFNet(width=8, enc_blocks=[1], middle_blocks=1, dec_blocks=[1])
+    critic = PatchCritic(base_channels=8, n_layers=2)
+    img = torch.rand(2, 3, 16, 16)
+    real = random_svbrdf(2, 16, 16, 0)
+    fake = net(img)
+    loss = critic_loss(critic, img, real, fake, gp_weight=0.0)
+    manual = critic(img, encode_svbrdf(fake)).mean() - critic(img, encode_svbrdf(real)).mean()
+    assert torch.isclose(loss, manual, atol=1e-6)
+    critic_loss(critic, img, real, fake).backward()
+    assert all(p.grad is None for p in net.parameters())
+    assert all(p.grad is not None for p in critic.parameters())
+    # A few critic steps separate real from fake.
+    opt = torch.optim.Adam(critic.parameters(), lr=1e-3)
+    fake = fake.detach()
+    gap0 = -critic_loss(critic, img, real, fake, gp_weight=0.0).item()
+    for _ in range(10):
+        opt.zero_grad()
+        critic_loss(critic, img, real, fake).backward()
+        opt.step()
+    assert -critic_loss(critic, img, real, fake, gp_weight=0.0).item() > gap0
+
+
+def test_generator_losses():
+    torch.manual_seed(0)
+    critic = PatchCritic(base_channels=8, n_layers=2)
+    img = torch.rand(2, 3, 16, 16)
+    target = random_svbrdf(2, 16, 16, 0)
+    raw = torch.randn(2, 10, 16, 16, requires_grad=True)
+    pred = raw_to_svbrdf(raw)
+    adv = generator_adversarial_loss(critic, img, pred)
+    assert torch.isclose(adv, -critic(img, encode_svbrdf(pred)).mean())
+    total, logs = generator_loss(critic, img, pred, target)
+    assert math.isclose(total.item(), logs["pixel"] + ADVERSARIAL_WEIGHT * logs["adversarial"], rel_tol=1e-6)
+    assert math.isclose(logs["pixel"], pixel_loss(pred, target).item(), rel_tol=1e-6)
+    total.backward()
+    assert raw.grad is not None and raw.grad.abs().sum() > 0
+    only_pix, logs = generator_loss(None, img, pred, target)
+    assert "adversarial" not in logs and torch.isclose(only_pix, pixel_loss(pred, target))

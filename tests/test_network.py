@@ -1,0 +1,188 @@
+"""Tests of reconstruct.network: the NAFNet SVBRDF network and the patch critic."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from reconstruct.encoding import DIFFUSE, NORMAL, ROUGHNESS, SPECULAR
+from reconstruct.losses import pixel_loss
+from reconstruct.network import (
+    DEFAULT_NET_CONFIG,
+    NAFBlock,
+    PatchCritic,
+    SVBRDFNet,
+    position_grid,
+    raw_to_svbrdf,
+    transform_input,
+)
+
+SMALL = {"width": 8, "enc_blocks": [1, 1], "middle_blocks": 1, "dec_blocks": [1, 1]}
+
+
+def hdr_image(b, h, w, seed=0):
+    """Linear radiance with a large dynamic range (log-normal, up to ~1e3)."""
+    g = torch.Generator().manual_seed(seed)
+    return torch.exp(torch.randn(b, 3, h, w, generator=g) * 2.5 - 2.0)
+
+
+def assert_valid_svbrdf(out):
+    assert torch.isfinite(out).all()
+    n = out[:, NORMAL]
+    assert torch.allclose(n.norm(dim=1), torch.ones_like(n[:, 0]), atol=1e-5)
+    assert (n[:, 2] > 0).all()
+    for sl in (DIFFUSE, ROUGHNESS, SPECULAR):
+        assert out[:, sl].min() >= 0.0 and out[:, sl].max() <= 1.0
+
+
+@pytest.mark.parametrize("size", [(32, 32), (37, 50), (19, 7)])
+@pytest.mark.parametrize("position", [True, False])
+def test_output_shape_and_valid_ranges(size, position):
+    torch.manual_seed(0)
+    cfg = dict(DEFAULT_NET_CONFIG, position_channels=position)
+    net = SVBRDFNet(**cfg)
+    h, w = size
+    with torch.no_grad():
+        out = net(hdr_image(2, h, w))
+        assert out.shape == (2, 10, h, w)
+        assert_valid_svbrdf(out)
+        # Push the raw outputs to extremes: ranges must still hold.
+        net.ending.weight.mul_(1e3)
+        net.ending.bias.normal_(0.0, 50.0)
+        assert_valid_svbrdf(net(hdr_image(2, h, w, seed=1)))
+
+
+def test_raw_to_svbrdf_limits_and_flat_default():
+    raw = torch.zeros(1, 10, 2, 2)
+    out = raw_to_svbrdf(raw)
+    assert torch.allclose(out[:, NORMAL], torch.tensor([0.0, 0.0, 1.0])[None, :, None, None])
+    assert torch.allclose(out[:, 3:], torch.full_like(out[:, 3:], 0.5))
+    raw = torch.tensor([1e6, -1e6, -1e6, 1e3, -1e3, 0, 0, 0, 0, 0], dtype=torch.float32)[None, :, None, None]
+    out = raw_to_svbrdf(raw)
+    assert out[0, 2].item() > 0.0 and abs(out[0, NORMAL].norm().item() - 1.0) < 1e-6
+    assert out[0, 3].item() == 1.0 and out[0, 4].item() == 0.0
+
+
+def test_input_transform_handles_raw_render_output():
+    x = torch.tensor([-1.0, 0.0, 0.01, 1.0, 1e3, 1e8])
+    y = transform_input(x, 10.0)
+    assert y[0] == 0 and y[1] == 0
+    assert torch.isfinite(y).all() and (y[2:].diff() > 0).all()
+    assert torch.allclose(y[2], torch.tensor(0.01 * 10.0), rtol=0.06)  # ~linear near zero
+    torch.manual_seed(0)
+    net = SVBRDFNet(**SMALL)
+    img = hdr_image(1, 16, 16) * 1e4
+    img[..., :4, :] = -img[..., :4, :]
+    with torch.no_grad():
+        out = net(img)
+        assert torch.equal(out, net(img.clamp_min(0.0)))  # negatives are clamped, not amplified
+    assert_valid_svbrdf(out)
+
+
+def test_position_grid_follows_conventions():
+    g = position_grid(4, 8)
+    assert g.shape == (2, 4, 8)
+    # Column 0 is the -x edge, row 0 the +y edge; pixel centres, symmetric about zero.
+    assert torch.allclose(g[0, 0], (torch.arange(8) + 0.5) / 4 - 1)
+    assert torch.allclose(g[1, :, 0], 1 - (torch.arange(4) + 0.5) / 2)
+    assert g.abs().max() < 1 and torch.allclose(g.sum(dim=(1, 2)), torch.zeros(2), atol=1e-6)
+
+
+def test_position_channels_are_used():
+    torch.manual_seed(0)
+    with_pos = SVBRDFNet(**SMALL, position_channels=True)
+    without = SVBRDFNet(**SMALL, position_channels=False)
+    assert with_pos.intro.in_channels == 5 and without.intro.in_channels == 3
+    img = hdr_image(1, 20, 24)
+    with torch.no_grad():
+        before = with_pos(img)
+        with_pos.intro.weight[:, 3:] = 0.0
+        after = with_pos(img)
+    assert not torch.allclose(before, after)
+
+
+def test_config_round_trip_rebuilds_identical_network():
+    torch.manual_seed(0)
+    net = SVBRDFNet(width=8, enc_blocks=[1, 2], middle_blocks=2, dec_blocks=[2, 1], input_scale=5.0)
+    cfg = json.loads(json.dumps(net.config()))  # plain data only
+    assert cfg == net.config()
+    assert cfg["enc_blocks"] == [1, 2] and cfg["input_scale"] == 5.0
+    cfg["enc_blocks"].append(3)  # a copy: the model's own config is untouched
+    assert net.config()["enc_blocks"] == [1, 2]
+    cfg["enc_blocks"].pop()
+    torch.manual_seed(1)
+    rebuilt = SVBRDFNet(**cfg)
+    sd = net.state_dict()
+    assert list(rebuilt.state_dict()) == list(sd)
+    assert all(rebuilt.state_dict()[k].shape == v.shape for k, v in sd.items())
+    img = hdr_image(1, 24, 20)
+    with torch.no_grad():
+        assert not torch.allclose(rebuilt(img), net(img))
+        rebuilt.load_state_dict(sd)
+        assert torch.equal(rebuilt(img), net(img))
+
+
+def test_default_config_is_the_constructor_default():
+    assert SVBRDFNet().config() == DEFAULT_NET_CONFIG
+    assert SVBRDFNet(**DEFAULT_NET_CONFIG).config() == DEFAULT_NET_CONFIG
+
+
+def test_fresh_block_is_identity():
+    torch.manual_seed(0)
+    block = NAFBlock(8)
+    assert (block.beta == 0).all() and (block.gamma == 0).all()
+    x = torch.randn(2, 8, 9, 11)
+    assert torch.equal(block(x), x)
+    with torch.no_grad():
+        block.beta.fill_(1.0)
+        block.gamma.fill_(1.0)
+    assert not torch.allclose(block(x), x)  # the residual branches are live once scaled
+
+
+def test_overfit_one_sample_decreases_l1():
+    torch.manual_seed(0)
+    net = SVBRDFNet(**SMALL)
+    img = hdr_image(1, 32, 32) * 0.1
+    smooth = torch.nn.functional.interpolate(torch.randn(1, 10, 4, 4), size=(32, 32), mode="bilinear")
+    target = raw_to_svbrdf(smooth * 2.0)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-2)
+    losses = []
+    for _ in range(40):
+        opt.zero_grad()
+        loss = pixel_loss(net(img), target)
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    assert losses[-1] < 0.6 * losses[0], losses
+
+
+def test_default_parameter_counts():
+    net = SVBRDFNet(**DEFAULT_NET_CONFIG)
+    assert 1_000_000 <= net.count_parameters() <= 1_300_000, net.count_parameters()
+    assert net.count_parameters() == sum(p.numel() for p in net.parameters())
+    critic = PatchCritic()
+    assert 200_000 <= critic.count_parameters() <= 500_000, critic.count_parameters()
+
+
+def test_bad_arguments_raise():
+    with pytest.raises(ValueError):
+        SVBRDFNet(enc_blocks=[1, 1], dec_blocks=[1])
+    with pytest.raises(ValueError):
+        SVBRDFNet(**SMALL)(torch.rand(1, 4, 16, 16))
+    with pytest.raises(ValueError):
+        PatchCritic()(torch.rand(1, 3, 16, 16), torch.rand(1, 9, 16, 16))
+
+
+@pytest.mark.parametrize("size,expected", [((64, 64), (8, 8)), ((37, 50), (4, 6))])
+def test_critic_patch_map_shape_and_config(size, expected):
+    torch.manual_seed(0)
+    critic = PatchCritic(base_channels=8, n_layers=3, input_scale=4.0)
+    assert not any(isinstance(m, torch.nn.modules.batchnorm._BatchNorm) for m in critic.modules())
+    out = critic(hdr_image(2, *size), torch.rand(2, 10, *size))
+    assert out.shape == (2, 1, *expected)
+    rebuilt = PatchCritic(**json.loads(json.dumps(critic.config())))
+    rebuilt.load_state_dict(critic.state_dict())
+    x, m = hdr_image(1, 32, 32), torch.rand(1, 10, 32, 32)
+    assert torch.equal(rebuilt(x, m), critic(x, m))
