@@ -28,6 +28,7 @@ NM_REFLECT, NM_EXPAND, NM_CONTRACT, NM_SHRINK = 1.0, 2.0, 0.5, 0.5
 NM_STEP, NM_STEP_FIRST_ROW = 0.05, 0.2
 FIT_TOLERANCE = 1e-4  # relative spread of the simplex's errors at convergence
 MAX_ITERATIONS = 200
+ROW_STRIDE = 8  # see row_schedule
 ALPHA_MIN = 2.5e-3  # kernels/brdf.h
 MOMENT_SAMPLES = 64  # per axis, for norm, fresnel and the average direction
 VECTOR_WIDTH = 8  # samples per work-item in the error kernels  # per axis, for norm, fresnel and the average direction
@@ -165,7 +166,8 @@ class _Kernels:
         import pyopencl as cl
 
         k = len(cells)
-        rows = runtime.padded(k * self.blocks) // self.blocks
+        unit = runtime.LOCAL_SIZE // math.gcd(self.blocks, runtime.LOCAL_SIZE)  # rows per whole group
+        rows = -(-k // unit) * unit
         if k > self.max_candidates:  # larger than the buffers: in parts
             parts = range(0, k, self.max_candidates)
             return np.concatenate([self.error(params[i:i + self.max_candidates],
@@ -183,7 +185,7 @@ class _Kernels:
         return np.where(np.isfinite(err), err, np.inf)
 
     def lobe_error(self, params: np.ndarray) -> np.ndarray:
-        cells = runtime.padded(self.n_cells)
+        cells = runtime.padded(self.n_cells)  # a multiple of the local size: so is cells * blocks
         out = np.empty(cells * self.blocks, self.real)
         buf = runtime.empty_device(out.nbytes)
         ltc = runtime.to_device(_pad_rows(pack_ltc(params), cells).astype(self.real))
@@ -261,6 +263,24 @@ def nelder_mead(
     return best_x, values[np.arange(n), best_index], iterations
 
 
+def row_schedule(n: int, stride: int = ROW_STRIDE) -> list[tuple[np.ndarray, np.ndarray | None]]:
+    """The order in which roughness rows are fitted: ``[(rows, rows they start from), ...]``.
+
+    Every ``stride``-th row from the roughest down, one after the other (each started from the
+    previous one), then the rows in between, all chains at once, each from its rougher
+    neighbour. Warm starts stay one step apart, as in the reference's loop, while each batch
+    holds many rows: fewer, larger kernel launches.
+    """
+    coarse = list(range(n - 1, -1, -stride))
+    schedule: list[tuple[np.ndarray, np.ndarray | None]] = [(np.array([coarse[0]]), None)]
+    schedule += [(np.array([b]), np.array([a])) for a, b in zip(coarse, coarse[1:], strict=False)]
+    for k in range(1, stride):
+        rows = np.array([c - k for c in coarse if c - k >= 0])
+        if len(rows):
+            schedule.append((rows, rows + 1))
+    return schedule
+
+
 def fit(opts: FitOptions, progress: Callable[[int, int], None] | None = None) -> FitResult:
     """Fit the table described by ``opts``; ``progress(rows_done, rows)`` is called per row."""
     start = time.perf_counter()
@@ -293,20 +313,24 @@ def fit(opts: FitOptions, progress: Callable[[int, int], None] | None = None) ->
     alpha = np.maximum(axis**2, ALPHA_MIN)
     params = np.zeros((n, n, PARAMS))
     iterations = np.zeros((n, n), np.int64)
-    for row, ir in enumerate(range(n - 1, -1, -1)):
-        cells = ir * n + np.arange(n)
-        if row == 0:  # roughest row: a cosine lobe tilted along the average direction
+    done = 0
+    for rows, sources in row_schedule(n):
+        cells = (rows[:, None] * n + np.arange(n)[None, :]).reshape(-1)
+        if sources is None:  # roughest row: a cosine lobe tilted along the average direction
             x0 = np.zeros((n, PARAMS))
             x0[:, 0] = average_tilt[cells]
             step = NM_STEP_FIRST_ROW
         else:  # the rougher neighbour, its lobe narrowed as alpha: M scales as alpha near the peak
-            x0 = params[ir + 1].copy()
-            x0[:, 1:3] += np.log(alpha[ir] / alpha[ir + 1])
+            x0 = params[sources].copy()
+            x0[..., 1:3] += np.log(alpha[rows] / alpha[sources])[:, None, None]
+            x0 = x0.reshape(-1, PARAMS)
             step = NM_STEP
         best, _, its = nelder_mead(error, x0, cells, step)
-        params[ir], iterations[ir] = constrain(best, cells), its
+        params[rows] = constrain(best, cells).reshape(len(rows), n, PARAMS)
+        iterations[rows] = its.reshape(len(rows), n)
+        done += len(rows)
         if progress:
-            progress(row + 1, n)
+            progress(done, n)
     lobe_error = kernels.lobe_error(params.reshape(-1, PARAMS)).reshape(n, n)
     return FitResult(
         options=opts,
@@ -319,11 +343,3 @@ def fit(opts: FitOptions, progress: Callable[[int, int], None] | None = None) ->
         seconds=time.perf_counter() - start,
     )
 
-
-def view_vector(cos_theta: np.ndarray) -> np.ndarray:
-    """Local-frame view vectors ``(sin, 0, cos)`` for cosines of the view angle."""
-    cos_theta = np.asarray(cos_theta, np.float64)
-    return np.stack([np.sqrt(np.clip(1 - cos_theta**2, 0, 1)), 0 * cos_theta, cos_theta], -1)
-
-
-__all__ = ["FitOptions", "FitResult", "fit", "grid_axis", "m_inv_from_params", "MASKINGS", "math"]

@@ -9,10 +9,11 @@ source with ``real`` = ``double`` for gradient and precision checks.
 from __future__ import annotations
 
 import functools
-import importlib.resources
+import importlib.util
 import os
 import re
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -92,12 +93,22 @@ def get_runtime() -> Runtime:
     return Runtime(context, queue, device, has_double, bool(device.host_unified_memory))
 
 
+@functools.cache
+def kernels_dir() -> Path:
+    """The folder of the OpenCL sources (the ``kernels`` namespace package: C files only)."""
+    spec = importlib.util.find_spec("kernels")
+    for location in (spec.submodule_search_locations or []) if spec else []:
+        if (Path(location) / "brdf.h").is_file():
+            return Path(location)
+    raise RuntimeError("the kernels/ folder of OpenCL sources is not installed with the package")
+
+
 def kernel_source(name: str) -> str:
     """The text of ``kernels/<name>`` with every ``#include "x.h"`` inlined.
 
     Headers keep ordinary include guards; brdf_terms.h is meant to be included once per type.
     """
-    root = importlib.resources.files("kernels")
+    root = kernels_dir()
 
     def expand(file: str, depth: int = 0) -> str:
         if depth > 16:

@@ -184,3 +184,11 @@ def accuracy(table, cases: list[QuadCase], references: np.ndarray, f0=None) -> A
     rms = np.sqrt(np.mean((approx - ref) ** 2)) / np.sqrt(np.mean(ref**2))
     median = np.median(np.abs(approx - ref) / np.maximum(ref, 1e-12))
     return Accuracy(float(rms), float(median), len(cases))
+
+
+def ltc_density(m_inv: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Density of the LTC with inverse matrix ``m_inv`` at unit directions ``w [..., 3]``."""
+    wo = w @ np.asarray(m_inv, np.float64).T
+    length = np.linalg.norm(wo, axis=-1)
+    cos_o = wo[..., 2] / length
+    return np.where(cos_o > 0, cos_o / np.pi * abs(np.linalg.det(m_inv)) / length**3, 0.0)
