@@ -1,0 +1,209 @@
+/* The brute-force reference of Eq. 1 and the point-light baseline (host side: ltcrender/exact.py).
+ *
+ * render_exact: every pattern texel of the screen is a small emitting patch, sampled at the
+ * centres of an SS x SS grid of sub-cells (stratified, deterministic). For the map texel at the
+ * world point x with shading normal n and view v = normalize(camera - x):
+ *     pixel = sum over screen samples p of brdf_cos(n, v, l) intensity pattern(p) cos_light / d^2 dA
+ *     d = p - x, l = d / |d|, cos_light = dot(n_light, -l) (one-sided), dA = texel area / SS^2.
+ * The screen is planar, so dot(n_light, x - p) = dot(n_light, x - corner0) = h_x is the same for
+ * every sample: cos_light / d^2 = h_x / |d|^3, and a pixel on the back side (h_x <= 0) is black.
+ * The BRDF is brdf.h's, taken apart as brdf_cos composes it,
+ *     brdf_cos = kd / pi cos_l + (ks + (1 - ks) S) spec,  S = schlick_weight(v.h), spec = spec_cos,
+ * so three scalar sums per sample (cos_l w, spec w, spec S w; w = 1 / |d|^3), each weighted by the
+ * sample's RGB emission, give the colour once kd and ks are applied at the end.
+ * Samples are taken BRDF_VECTOR_WIDTH at a time along a screen row as explicit vectors (PoCL does
+ * not vectorise float3 code across work-items), and the SS sub-rows of a pattern row are summed
+ * before the emission is applied (the emission is constant down a texel). Row sums are added to
+ * the pixel's totals with Kahan compensation, so float renders of 4M+ samples stay accurate.
+ * render_exact_scalar is the same sum written directly with brdf_cos, one sample at a time (slow;
+ * for tests of the vector form).
+ *
+ * Buffers: svbrdf [B, 10, H, W] (CONVENTIONS section 2), points [H, W, 3] (the texels' world
+ * points), geom [16] = corner0 (3), e1 = corner1 - corner0 (3), e2 = corner3 - corner0 (3),
+ * camera (3), n_light (3, unit, the emitting direction), scale = intensity * dA;
+ * emission [Hp, 3, wpad]: pattern[c, i, J / SS] at sub-column J < Wp SS, zero beyond (wpad is a
+ * multiple of BRDF_VECTOR_WIDTH); out [B, 3, H, W]. One work-item per (batch item, pixel); the
+ * global size is padded to a multiple of the work-group size and the extra work-items return. */
+#ifndef BRDF_VECTOR_WIDTH
+#define BRDF_VECTOR_WIDTH 16
+#endif
+#include "brdf.h"
+
+#if BRDF_VECTOR_WIDTH == 4
+#define LANE_INDEX ((realv)(0, 1, 2, 3))
+#elif BRDF_VECTOR_WIDTH == 8
+#define LANE_INDEX ((realv)(0, 1, 2, 3, 4, 5, 6, 7))
+#else
+#define LANE_INDEX ((realv)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
+#endif
+
+inline real sum_lanes(realv x)
+{
+#if BRDF_VECTOR_WIDTH == 16
+    real8 h8 = x.lo + x.hi;
+    real4 h = h8.lo + h8.hi;
+#elif BRDF_VECTOR_WIDTH == 8
+    real4 h = x.lo + x.hi;
+#else
+    real4 h = x;
+#endif
+    return h.x + h.y + h.z + h.w;
+}
+
+/* Kahan-compensated total += value. */
+inline void kahan_add(real *total, real *comp, real value)
+{
+    real y = value - *comp;
+    real t = *total + y;
+    *comp = (t - *total) - y;
+    *total = t;
+}
+
+/* The material of pixel p (flat index y * W + x) of batch item b. */
+typedef struct {
+    real3 n, kd, ks;
+    real alpha;
+} Texel;
+
+inline Texel load_texel(__global const real *svbrdf, int b, int p, int hw)
+{
+    __global const real *s = svbrdf + (size_t)b * 10 * hw + p;
+    Texel t;
+    t.n = (real3)(s[0], s[hw], s[2 * hw]);
+    t.kd = (real3)(s[3 * hw], s[4 * hw], s[5 * hw]);
+    t.alpha = roughness_to_alpha(s[6 * hw]);
+    t.ks = (real3)(s[7 * hw], s[8 * hw], s[9 * hw]);
+    return t;
+}
+
+inline real3 load3(__global const real *a) { return (real3)(a[0], a[1], a[2]); }
+
+inline void store_rgb(__global real *out, int b, int p, int hw, real3 c)
+{
+    __global real *o = out + (size_t)b * 3 * hw + p;
+    o[0] = c.x;
+    o[hw] = c.y;
+    o[2 * hw] = c.z;
+}
+
+__kernel void render_exact(__global const real *svbrdf, __global const real *points,
+                           __global const real *geom, __global const real *emission, int batch,
+                           int height, int width, int hp, int wp, int ss, int wpad,
+                           __global real *out)
+{
+    int g = get_global_id(0);
+    int hw = height * width;
+    if (g >= batch * hw)
+        return;
+    int b = g / hw, p = g - b * hw;
+    Texel t = load_texel(svbrdf, b, p, hw);
+    real3 x = load3(points + 3 * p);
+    real3 c0 = load3(geom), e1 = load3(geom + 3), e2 = load3(geom + 6);
+    real3 v = normalize(load3(geom + 9) - x);
+    real h_x = dot(load3(geom + 12), x - c0);
+    real cos_v = dot(t.n, v);
+    if (!(cos_v > (real)0 && h_x > (real)0)) { /* below the shading horizon, or behind the screen */
+        store_rgb(out, b, p, hw, (real3)(0, 0, 0));
+        return;
+    }
+    real ne = dot(t.n, e1), ve = dot(v, e1);
+    real inv_cols = (real)1 / (real)(wp * ss), inv_rows = (real)1 / (real)(hp * ss);
+    realv alpha_v = (realv)(t.alpha), cos_v_v = (realv)(cos_v);
+    int blocks = wpad / BRDF_VECTOR_WIDTH;
+    /* totals of  sum w cos_l E_c, sum w spec E_c, sum w spec S E_c  and their compensations */
+    real tot[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, comp[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+    for (int i = 0; i < hp; ++i) {
+        __global const real *row = emission + (size_t)i * 3 * wpad;
+        realv rd_r = 0, rd_g = 0, rd_b = 0, rs_r = 0, rs_g = 0, rs_b = 0, rw_r = 0, rw_g = 0, rw_b = 0;
+        for (int q = 0; q < blocks; ++q) {
+            realv u = (LANE_INDEX + ((real)(q * BRDF_VECTOR_WIDTH) + (real)0.5)) * inv_cols;
+            realv gd = 0, gs = 0, gw = 0;
+            for (int sb = 0; sb < ss; ++sb) {
+                real vrow = ((real)(i * ss + sb) + (real)0.5) * inv_rows;
+                real3 base = c0 + vrow * e2 - x; /* d = base + u e1 */
+                real nb = dot(t.n, base), vb = dot(v, base);
+                realv dx = base.x + u * e1.x, dy = base.y + u * e1.y, dz = base.z + u * e1.z;
+                realv inv_d = rsqrt(dx * dx + dy * dy + dz * dz);
+                realv cos_l = (nb + u * ne) * inv_d;
+                realv v_dot_l = (vb + u * ve) * inv_d;
+                realv w = inv_d * inv_d * inv_d;
+                realv spec = spec_cos_v(alpha_v, cos_v_v, cos_l, v_dot_l) * w;
+                realv schlick = schlick_weight_v(sqrt(fmax(((real)1 + v_dot_l) * (real)0.5, (real)0)));
+                gd += cos_l > (real)0 ? cos_l * w : (realv)(0);
+                gs += spec;
+                gw += spec * schlick;
+            }
+            realv er = vloadv(q, row), eg = vloadv(q, row + wpad), eb = vloadv(q, row + 2 * wpad);
+            rd_r += gd * er; rd_g += gd * eg; rd_b += gd * eb;
+            rs_r += gs * er; rs_g += gs * eg; rs_b += gs * eb;
+            rw_r += gw * er; rw_g += gw * eg; rw_b += gw * eb;
+        }
+        kahan_add(&tot[0], &comp[0], sum_lanes(rd_r));
+        kahan_add(&tot[1], &comp[1], sum_lanes(rd_g));
+        kahan_add(&tot[2], &comp[2], sum_lanes(rd_b));
+        kahan_add(&tot[3], &comp[3], sum_lanes(rs_r));
+        kahan_add(&tot[4], &comp[4], sum_lanes(rs_g));
+        kahan_add(&tot[5], &comp[5], sum_lanes(rs_b));
+        kahan_add(&tot[6], &comp[6], sum_lanes(rw_r));
+        kahan_add(&tot[7], &comp[7], sum_lanes(rw_g));
+        kahan_add(&tot[8], &comp[8], sum_lanes(rw_b));
+    }
+    real3 diffuse = (real3)(tot[0], tot[1], tot[2]);
+    real3 spec = (real3)(tot[3], tot[4], tot[5]);
+    real3 spec_s = (real3)(tot[6], tot[7], tot[8]);
+    real3 c = t.kd * INV_PI_R * diffuse + t.ks * spec + ((real)1 - t.ks) * spec_s;
+    store_rgb(out, b, p, hw, c * (geom[15] * h_x));
+}
+
+/* The same sum, one sample at a time through brdf_cos, with cos_light and d computed per sample.
+ * emission as for render_exact. */
+__kernel void render_exact_scalar(__global const real *svbrdf, __global const real *points,
+                                  __global const real *geom, __global const real *emission,
+                                  int batch, int height, int width, int hp, int wp, int ss,
+                                  int wpad, __global real *out)
+{
+    int g = get_global_id(0);
+    int hw = height * width;
+    if (g >= batch * hw)
+        return;
+    int b = g / hw, p = g - b * hw;
+    Texel t = load_texel(svbrdf, b, p, hw);
+    real3 x = load3(points + 3 * p);
+    real3 c0 = load3(geom), e1 = load3(geom + 3), e2 = load3(geom + 6), n_light = load3(geom + 12);
+    real3 v = normalize(load3(geom + 9) - x);
+    real3 total = (real3)(0, 0, 0);
+    for (int I = 0; I < hp * ss; ++I) {
+        __global const real *row = emission + (size_t)(I / ss) * 3 * wpad;
+        for (int J = 0; J < wp * ss; ++J) {
+            real3 pos = c0 + (((real)J + (real)0.5) / (real)(wp * ss)) * e1 +
+                        (((real)I + (real)0.5) / (real)(hp * ss)) * e2;
+            real3 d = pos - x;
+            real dist = length(d);
+            real3 l = d / dist;
+            real cos_light = fmax(-dot(n_light, l), (real)0);
+            real3 e = (real3)(row[J], row[wpad + J], row[2 * wpad + J]);
+            total += brdf_cos(t.n, v, l, t.kd, t.ks, t.alpha) * e * (cos_light / (dist * dist));
+        }
+    }
+    store_rgb(out, b, p, hw, total * geom[15]);
+}
+
+/* Point light: pixel = brdf_cos(n, v, l) I / d^2, l = normalize(light - x), d = |light - x|.
+ * geom [8] = camera (3), light position (3), radiant intensity I, unused. */
+__kernel void render_point(__global const real *svbrdf, __global const real *points,
+                           __global const real *geom, int batch, int height, int width,
+                           __global real *out)
+{
+    int g = get_global_id(0);
+    int hw = height * width;
+    if (g >= batch * hw)
+        return;
+    int b = g / hw, p = g - b * hw;
+    Texel t = load_texel(svbrdf, b, p, hw);
+    real3 x = load3(points + 3 * p);
+    real3 v = normalize(load3(geom) - x);
+    real3 d = load3(geom + 3) - x;
+    real dist2 = dot(d, d);
+    real3 l = d * rsqrt(dist2);
+    store_rgb(out, b, p, hw, brdf_cos(t.n, v, l, t.kd, t.ks, t.alpha) * (geom[6] / dist2));
+}

@@ -1,0 +1,179 @@
+"""The LTC renderer's OpenCL host side: the pattern pyramid, the forward pass, the backward pass.
+
+Kernels: ``kernels/pyramid.cl`` (the filtered pyramid and its adjoint) and
+``kernels/ltc_render.cl`` (forward, and the fetches' backward). ``ltcrender.render`` wraps
+these in a ``torch.autograd.Function``; ``ltcrender.torch_ltc`` is the same renderer in torch.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import runtime
+from .geometry import CaptureSetup
+from .tables import LTCTable
+
+FETCHES = {"paper": 0, "original": 1}
+RECORD_STRIDE = 12  # kernels/ltc_render.cl
+SCENE_STRIDE = 21
+# Eq. 6's constants: Delta = sigmoid(2 (a cos theta + b)). See benchmarks/calibrate_ltc.py.
+DELTA_A, DELTA_B = 10.0, 0.0
+# Level of detail = log2(LOD_SCALE * d * max(Hp, Wp)), d the light plane's distance over the
+# light's size in LTC space (the lobe's footprint on the plane). See benchmarks/calibrate_ltc.py.
+LOD_SCALE = 0.5
+# b_max of Eq. 5, in texture units: a p5 clamped this far uses the coarsest level.
+BIAS_MAX = 0.5
+# The fetch backward uses one private pyramid buffer per part (see fetch_backward_parts);
+# at most this many bytes for all of them.
+PARTS_MAX_BYTES = 256 << 20
+
+
+@dataclass(frozen=True)
+class LTCOptions:
+    """Choices of the online renderer; the defaults are the paper's."""
+
+    fetch: str = "paper"  # "paper" (Eq. 4-5) or "original" (Heitz et al. 2016)
+    diffuse_gradient: bool = False  # the paper truncates the diffuse term's gradient
+    delta_a: float = DELTA_A
+    delta_b: float = DELTA_B
+    lod_scale: float = LOD_SCALE
+    bias_max: float = BIAS_MAX
+    precision: str = "float"
+
+    def __post_init__(self) -> None:
+        if self.fetch not in FETCHES:
+            raise ValueError(f"fetch: expected one of {', '.join(FETCHES)}, got {self.fetch!r}")
+        if self.precision not in ("float", "double"):
+            raise ValueError(f"precision: expected 'float' or 'double', got {self.precision!r}")
+        if not (self.lod_scale > 0 and self.bias_max > 0):
+            raise ValueError("lod_scale and bias_max: must be positive")
+
+
+def pyramid_layout(height: int, width: int) -> np.ndarray:
+    """``[levels, 3]`` int32: (width, height, offset) of each level of a [3, H, W] pattern's
+    pyramid in one buffer; each level halves (rounding up) down to 1 x 1."""
+    rows, offset = [], 0
+    w, h = width, height
+    while True:
+        rows.append((w, h, offset))
+        offset += 3 * w * h
+        if w == 1 and h == 1:
+            break
+        w, h = max(1, (w + 1) // 2), max(1, (h + 1) // 2)
+    return np.array(rows, np.int32)
+
+
+def pyramid_size(layout: np.ndarray) -> int:
+    w, h, off = layout[-1]
+    return int(off + 3 * w * h)
+
+
+def scene_params(setup: CaptureSetup, opts: LTCOptions) -> np.ndarray:
+    p = np.concatenate([setup.light_corners().reshape(-1), setup.camera_position(),
+                        [setup.s, setup.intensity, opts.delta_a, opts.delta_b, opts.lod_scale, opts.bias_max]])
+    assert p.size == SCENE_STRIDE
+    return p
+
+
+@functools.cache
+def _kernels(precision: str) -> dict:
+    import pyopencl as cl
+
+    names = {"pyramid.cl": ("pyramid_down", "pyramid_down_adjoint"),
+             "ltc_render.cl": ("ltc_render", "fetch_backward_parts", "reduce_parts")}
+    out = {}
+    for file, kernels in names.items():
+        program = runtime.get_program(file, precision)
+        out.update({k: cl.Kernel(program, k) for k in kernels})
+    return out
+
+
+def _launch(kernel, global_size: int, *args, local: int = runtime.LOCAL_SIZE) -> None:
+    rt = runtime.get_runtime()
+    kernel(rt.queue, (runtime.padded(global_size, local),), (local,), *args)
+
+
+@dataclass
+class ForwardState:
+    """What the forward pass leaves for its backward (device buffers)."""
+
+    records: object
+    levels: object
+    layout: np.ndarray
+    batch: int
+    plane: int
+    pattern_shape: tuple[int, int, int]
+    opts: LTCOptions
+
+
+def build_pyramid(pattern: np.ndarray, precision: str = "float") -> tuple[object, object, np.ndarray]:
+    """The filtered pyramid of ``pattern [3, H, W]`` on the device: (buffer, levels buffer, layout)."""
+    import pyopencl as cl
+
+    rt = runtime.get_runtime()
+    real = runtime.real_dtype(precision)
+    layout = pyramid_layout(pattern.shape[1], pattern.shape[2])
+    pyr = runtime.empty_device(pyramid_size(layout) * real.itemsize)
+    cl.enqueue_copy(rt.queue, pyr, np.ascontiguousarray(pattern, real))
+    levels = runtime.to_device(layout)
+    k = _kernels(precision)
+    for level in range(len(layout) - 1):
+        w, h, _ = layout[level + 1]
+        _launch(k["pyramid_down"], 3 * int(w) * int(h), pyr, levels, np.int32(level))
+    return pyr, levels, layout
+
+
+def read_pyramid(pattern: np.ndarray, precision: str = "float") -> list[np.ndarray]:
+    """Each level of the filtered pyramid of ``pattern`` as ``[3, H_k, W_k]`` arrays (for tests)."""
+    pyr, _, layout = build_pyramid(pattern, precision)
+    flat = np.empty(pyramid_size(layout), runtime.real_dtype(precision))
+    runtime.from_device(pyr, flat)
+    return [flat[off:off + 3 * w * h].reshape(3, h, w) for w, h, off in layout]
+
+
+def forward(svbrdf: np.ndarray, pattern: np.ndarray, setup: CaptureSetup, table: LTCTable,
+            opts: LTCOptions) -> tuple[np.ndarray, ForwardState]:
+    """Render ``svbrdf [B, 10, H, W]`` under ``pattern [3, Hp, Wp]``: ``image [B, 3, H, W]``."""
+    real = runtime.real_dtype(opts.precision)
+    b, _, h, w = svbrdf.shape
+    pyr, levels, layout = build_pyramid(pattern, opts.precision)
+    maps = np.ascontiguousarray(svbrdf, real)
+    image = np.empty((b, 3, h, w), real)
+    image_buf = runtime.empty_device(image.nbytes)
+    records = runtime.empty_device(b * h * w * RECORD_STRIDE * real.itemsize)
+    _launch(_kernels(opts.precision)["ltc_render"], b * h * w,
+            runtime.to_device(maps), np.int32(b), np.int32(h), np.int32(w), pyr, levels,
+            np.int32(len(layout)), np.int32(max(pattern.shape[1:])),
+            runtime.to_device(table.packed().astype(real)), np.int32(table.size),
+            runtime.to_device(scene_params(setup, opts).astype(real)), np.int32(FETCHES[opts.fetch]),
+            image_buf, records)
+    runtime.from_device(image_buf, image)
+    return image, ForwardState(records, levels, layout, b, h * w, tuple(pattern.shape), opts)
+
+
+def backward(state: ForwardState, grad_image: np.ndarray) -> np.ndarray:
+    """The gradient of the loss with respect to the pattern, ``[3, Hp, Wp]``, from ``dL/dimage``."""
+    opts = state.opts
+    real = runtime.real_dtype(opts.precision)
+    k = _kernels(opts.precision)
+    layout = state.layout
+    size = pyramid_size(layout)
+    rt = runtime.get_runtime()
+    parts = max(1, min(2 * rt.device.max_compute_units, PARTS_MAX_BYTES // (size * real.itemsize)))
+    partial = runtime.empty_device(parts * size * real.itemsize)
+    grad = runtime.empty_device(size * real.itemsize)
+    _launch(k["fetch_backward_parts"], parts, runtime.to_device(np.ascontiguousarray(grad_image, real)),
+            state.records, np.int32(state.batch), np.int32(state.plane), state.levels, np.int32(len(layout)),
+            np.int32(size), np.int32(opts.diffuse_gradient), np.int32(parts), partial,
+            local=1)  # one part per work-group, so that parts run on different cores
+    _launch(k["reduce_parts"], size, partial, np.int32(size), np.int32(parts), grad)
+    for level in range(len(layout) - 2, -1, -1):  # from the coarsest level down to the pattern
+        w, h, _ = layout[level]
+        _launch(k["pyramid_down_adjoint"], 3 * int(w) * int(h), grad, state.levels, np.int32(level))
+    out = np.empty(size, real)
+    runtime.from_device(grad, out)
+    _, hp, wp = state.pattern_shape
+    return out[: 3 * hp * wp].reshape(3, hp, wp)
