@@ -1,0 +1,279 @@
+"""Brute-force reference renderer of Eq. 1 and the point-light baseline (``kernels/exact_render.cl``).
+
+:func:`render_exact` integrates Eq. 1 over the whole screen: every pattern texel is a small planar
+emitter, sampled at the centres of an ``SS x SS`` grid of sub-cells (stratified and
+deterministic, so a render is exactly repeatable)::
+
+    pixel = sum_p brdf_cos(n, v, l) * intensity * pattern(p) * cos_light / d^2 * dA
+
+with ``d = |p - x|``, ``l = (p - x) / d``, ``cos_light = dot(light_normal, -l)`` (one-sided: zero
+when <= 0), ``dA`` the texel area divided by ``SS^2``, ``v = normalize(camera - x)``, ``x`` the
+texel's world point and ``n`` the map's (shading) normal. Pattern texel ``(i, j)`` of a
+``[3, Hp, Wp]`` pattern covers ``corner0 + ((j + a) / Wp) e1 + ((i + b) / Hp) e2``,
+``a, b in [0, 1]``, ``e1 = corner1 - corner0``, ``e2 = corner3 - corner0`` (the corners of
+:meth:`CaptureSetup.light_corners`). The BRDF is ``kernels/brdf.h``'s (CONVENTIONS section 3).
+
+:func:`render_point_light` is the paper's point-light baseline: ``pixel = brdf_cos * I / d^2``.
+
+Automatic supersampling (``supersample=None``): a screen texel of edge ``t`` seen from the
+sample spans at most ``theta = t / d_min`` radians, ``d_min`` the smallest distance from a map
+texel to the screen's plane. The GGX lobe is about ``alpha`` wide (``alpha = max(r_min^2,
+2.5e-3)``, ``r_min`` the smallest roughness in the maps), and the sub-sample spacing
+``theta / SS`` is kept below a third of it: ``SS = ceil(3 theta / alpha)``, clamped to ``[1, 8]``.
+With the default setup and a 256 x 256 pattern (``theta = 1/256``) this gives SS = 1 for
+``r >= 0.18``, 2 for ``r = 0.1`` and 5 for the smallest roughness (``r <= 0.05``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from . import runtime
+from .geometry import CaptureSetup
+
+SVBRDF_CHANNELS = 10
+ALPHA_MIN = 2.5e-3  # kernels/brdf.h
+NORMAL_TOLERANCE = 1e-3  # | |n| - 1 | allowed
+AUTO_SUPERSAMPLE_MAX = 8
+AUTO_SPACING_FRACTION = 1.0 / 3.0  # sub-sample spacing / lobe width
+SUPERSAMPLE_MAX = 64
+VECTOR_WIDTH = 16  # screen samples per vector in render_exact (BRDF_VECTOR_WIDTH)
+_KERNEL_FILE = "exact_render.cl"
+
+
+# ---------------------------------------------------------------------------------- input checks
+def _as_array(name: str, value, ndim: int) -> np.ndarray:
+    if isinstance(value, torch.Tensor):
+        array = value.detach().to("cpu", torch.float64).numpy()
+    else:
+        try:
+            array = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name}: expected a tensor of numbers ({exc})") from exc
+    if array.ndim != ndim:
+        raise ValueError(f"{name}: expected {ndim} dimensions, got shape {tuple(array.shape)}")
+    if array.size == 0:
+        raise ValueError(f"{name}: empty tensor, shape {tuple(array.shape)}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name}: contains NaN or inf ({int(np.sum(~np.isfinite(array)))} values)")
+    return array
+
+
+def _check_svbrdf(svbrdf) -> np.ndarray:
+    a = _as_array("svbrdf", svbrdf, 4)
+    if a.shape[1] != SVBRDF_CHANNELS:
+        raise ValueError(f"svbrdf: expected {SVBRDF_CHANNELS} channels in [B, 10, H, W], got shape {a.shape}")
+    length = np.sqrt(np.sum(a[:, 0:3] ** 2, axis=1))
+    if np.any(length < 1e-6):
+        b, i, j = np.argwhere(length < 1e-6)[0]
+        raise ValueError(f"svbrdf: normal of zero length at batch {b}, pixel ({i}, {j})")
+    bad = np.abs(length - 1) > NORMAL_TOLERANCE
+    if np.any(bad):
+        b, i, j = np.argwhere(bad)[0]
+        raise ValueError(f"svbrdf: normals must be unit length within {NORMAL_TOLERANCE}; "
+                         f"|n| = {length[b, i, j]:.6g} at batch {b}, pixel ({i}, {j})")
+    for name, sl in (("diffuse albedo", slice(3, 6)), ("roughness", slice(6, 7)), ("specular albedo", slice(7, 10))):
+        part = a[:, sl]
+        if part.min() < 0 or part.max() > 1:
+            raise ValueError(f"svbrdf: {name} must lie in [0, 1], got [{part.min():.6g}, {part.max():.6g}]")
+    return a
+
+
+def _check_pattern(pattern) -> np.ndarray:
+    p = _as_array("pattern", pattern, 3)
+    if p.shape[0] != 3:
+        raise ValueError(f"pattern: expected shape [3, Hp, Wp], got {p.shape}")
+    if p.min() < 0 or p.max() > 1:
+        raise ValueError(f"pattern: values must lie in [0, 1], got [{p.min():.6g}, {p.max():.6g}]")
+    return p
+
+
+def _check_setup(setup) -> CaptureSetup:
+    setup = setup or CaptureSetup()
+    if not isinstance(setup, CaptureSetup):
+        raise ValueError(f"setup: expected a CaptureSetup or None, got {type(setup).__name__}")
+    return setup
+
+
+def _check_precision(precision) -> str:
+    if precision not in ("float", "double"):
+        raise ValueError(f"precision: expected 'float' or 'double', got {precision!r}")
+    return precision
+
+
+def _check_supersample(supersample) -> int:
+    if isinstance(supersample, bool) or not isinstance(supersample, (int, np.integer)):
+        raise ValueError(f"supersample: expected a positive integer or None, got {supersample!r}")
+    if supersample < 1:
+        raise ValueError(f"supersample: must be positive, got {supersample}")
+    if supersample > SUPERSAMPLE_MAX:
+        raise ValueError(f"supersample: at most {SUPERSAMPLE_MAX} sub-samples per texel axis, got {supersample}")
+    return int(supersample)
+
+
+# ---------------------------------------------------------------------------------- geometry
+def _screen(setup: CaptureSetup) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    corners = np.asarray(setup.light_corners(), np.float64)
+    normal = np.asarray(setup.light_normal(), np.float64)
+    return corners[0], corners[1] - corners[0], corners[3] - corners[0], normal / np.linalg.norm(normal)
+
+
+def auto_supersample(svbrdf, pattern_shape: Sequence[int], setup: CaptureSetup | None = None) -> int:
+    """The supersampling :func:`render_exact` picks when ``supersample=None`` (module docstring).
+
+    ``svbrdf``: ``[B, 10, H, W]`` tensor or array (only roughness and the map size are used);
+    ``pattern_shape``: ``(3, Hp, Wp)`` or ``(Hp, Wp)``. Returns an int in ``[1, 8]``.
+    """
+    setup = _check_setup(setup)
+    r = svbrdf[:, 6]
+    r_min = float(r.min().item() if isinstance(r, torch.Tensor) else np.min(r))
+    alpha = max(r_min * r_min, ALPHA_MIN)
+    hp, wp = (int(pattern_shape[-2]), int(pattern_shape[-1]))
+    c0, e1, e2, normal = _screen(setup)
+    texel = max(np.linalg.norm(e1) / wp, np.linalg.norm(e2) / hp)
+    points = setup.surface_points(int(svbrdf.shape[-2]), int(svbrdf.shape[-1]))
+    d_min = float(np.min((points - c0) @ normal))
+    if d_min <= 0:  # some texel lies behind the screen's plane: no bound, use the cap
+        return AUTO_SUPERSAMPLE_MAX
+    theta = texel / d_min
+    return int(min(max(math.ceil(theta / (AUTO_SPACING_FRACTION * alpha) - 1e-9), 1), AUTO_SUPERSAMPLE_MAX))
+
+
+# ---------------------------------------------------------------------------------- kernels
+def _launch(kernel_name: str, precision: str, n_items: int, *args) -> None:
+    import pyopencl as cl
+
+    program = runtime.get_program(_KERNEL_FILE, precision, (("BRDF_VECTOR_WIDTH", str(VECTOR_WIDTH)),))
+    kernel = cl.Kernel(program, kernel_name)
+    queue = runtime.get_runtime().queue
+    kernel(queue, (runtime.padded(n_items),), (runtime.LOCAL_SIZE,), *args)
+
+
+def _emission(pattern: np.ndarray, ss: int, dtype: np.dtype) -> tuple[np.ndarray, int]:
+    """``[Hp, 3, wpad]``: the pattern repeated ``ss`` times along each row, zero-padded."""
+    _, hp, wp = pattern.shape
+    wpad = -(-wp * ss // VECTOR_WIDTH) * VECTOR_WIDTH
+    out = np.zeros((hp, 3, wpad), dtype)
+    out[:, :, : wp * ss] = np.repeat(pattern.transpose(1, 0, 2), ss, axis=2)
+    return out, wpad
+
+
+def _output(out: np.ndarray, like, precision: str) -> torch.Tensor:
+    result = torch.from_numpy(out)
+    if isinstance(like, torch.Tensor) and like.device.type != "cpu":
+        result = result.to(like.device)
+    return result
+
+
+def _render_exact(svbrdf, pattern, setup, supersample, precision, kernel_name: str) -> torch.Tensor:
+    precision = _check_precision(precision)
+    maps = _check_svbrdf(svbrdf)
+    pat = _check_pattern(pattern)
+    setup = _check_setup(setup)
+    ss = auto_supersample(maps, pat.shape, setup) if supersample is None else _check_supersample(supersample)
+    dtype = runtime.real_dtype(precision)
+    batch, _, height, width = maps.shape
+    _, hp, wp = pat.shape
+    c0, e1, e2, normal = _screen(setup)
+    d_area = float(np.linalg.norm(np.cross(e1, e2))) / (hp * wp * ss * ss)
+    geom = np.concatenate([c0, e1, e2, setup.camera_position(), normal, [setup.intensity * d_area]]).astype(dtype)
+    emission, wpad = _emission(pat, ss, dtype)
+    maps_d = np.ascontiguousarray(maps, dtype)
+    points = np.ascontiguousarray(setup.surface_points(height, width), dtype)
+    out = np.empty((batch, 3, height, width), dtype)
+    out_buf = runtime.empty_device(out.nbytes)
+    buffers = [runtime.to_device(a) for a in (maps_d, points, geom, emission)]
+    _launch(kernel_name, precision, batch * height * width, *buffers,
+            *(np.int32(n) for n in (batch, height, width, hp, wp, ss, wpad)), out_buf)
+    runtime.from_device(out_buf, out)
+    return _output(out, svbrdf, precision)
+
+
+def render_exact(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | None = None,
+                 supersample: int | None = None, precision: str = "float") -> torch.Tensor:
+    """Eq. 1 by brute force over the whole screen: the reference of every accuracy figure.
+
+    Args:
+        svbrdf: ``[B, 10, H, W]`` float tensor (any float dtype; a numpy array also works) in the
+            CONVENTIONS layout: unit normal (``| |n| - 1 | <= 1e-3``, not renormalised), diffuse
+            albedo, roughness, specular albedo, all albedos and roughness in ``[0, 1]``.
+        pattern: ``[3, Hp, Wp]`` float tensor, the screen's RGB pattern, values in ``[0, 1]``
+            (row 0 at the screen's ``+y`` edge, column 0 at its ``-x`` edge).
+        setup: the capture geometry; ``None`` means ``CaptureSetup()``. Its ``intensity`` scales
+            the emitted radiance.
+        supersample: sub-samples per pattern texel along each axis (``SS``; ``SS^2`` per texel),
+            a positive int up to 64, or ``None`` for the automatic choice (module docstring,
+            :func:`auto_supersample`).
+        precision: ``"float"`` or ``"double"`` (the kernel's double build, for tests).
+
+    Returns:
+        ``[B, 3, H, W]`` linear radiance, ``torch.float32`` (``torch.float64`` for
+        ``precision="double"``), on ``svbrdf``'s device. Not differentiable.
+
+    Raises:
+        ValueError: naming the argument: wrong shape or channel count, NaN or inf, normals of zero
+            or non-unit length, values outside ``[0, 1]``, a non-positive ``supersample``.
+        DeviceError: no OpenCL device (or no double precision for ``precision="double"``).
+    """
+    return _render_exact(svbrdf, pattern, setup, supersample, precision, "render_exact")
+
+
+def render_exact_scalar(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | None = None,
+                        supersample: int = 1, precision: str = "double") -> torch.Tensor:
+    """:func:`render_exact` computed one screen sample at a time through ``brdf_cos`` (slow).
+
+    Same arguments, shapes and result as :func:`render_exact` (``supersample`` must be given);
+    it exists to check the vectorised kernel against the BRDF's one definition on small cases.
+    """
+    return _render_exact(svbrdf, pattern, setup, _check_supersample(supersample), precision,
+                         "render_exact_scalar")
+
+
+def render_point_light(svbrdf: torch.Tensor, light_position: Sequence[float], intensity: float = 1.0,
+                       setup: CaptureSetup | None = None, precision: str = "float") -> torch.Tensor:
+    """The paper's point-light baseline: ``pixel = brdf_cos(n, v, l) * I / d^2``.
+
+    Args:
+        svbrdf: ``[B, 10, H, W]`` float tensor, as for :func:`render_exact` (unit normals within
+            1e-3, not renormalised).
+        light_position: ``(3,)`` world position of the light (x, y, z).
+        intensity: radiant intensity ``I`` of the light (a finite number >= 0).
+        setup: gives the camera position and the map's world points; ``None`` means
+            ``CaptureSetup()``. Its ``intensity`` and screen are not used.
+        precision: ``"float"`` or ``"double"``.
+
+    Returns:
+        ``[B, 3, H, W]`` linear radiance, ``torch.float32`` (``torch.float64`` for
+        ``precision="double"``), with ``l = normalize(light - x)``, ``d = |light - x|``,
+        ``v = normalize(camera - x)``.
+
+    Raises:
+        ValueError: naming the argument (bad svbrdf as for :func:`render_exact`, a light position
+            that is not 3 finite numbers, a negative or non-finite intensity).
+    """
+    precision = _check_precision(precision)
+    maps = _check_svbrdf(svbrdf)
+    setup = _check_setup(setup)
+    light = _as_array("light_position", light_position, 1)
+    if light.shape != (3,):
+        raise ValueError(f"light_position: expected 3 numbers (x, y, z), got shape {light.shape}")
+    if isinstance(intensity, bool) or not isinstance(intensity, (int, float, np.floating, np.integer)):
+        raise ValueError(f"intensity: expected a number, got {intensity!r}")
+    if not (math.isfinite(intensity) and intensity >= 0):
+        raise ValueError(f"intensity: must be a finite number >= 0, got {intensity}")
+    dtype = runtime.real_dtype(precision)
+    batch, _, height, width = maps.shape
+    geom = np.concatenate([setup.camera_position(), light, [float(intensity), 0.0]]).astype(dtype)
+    points = np.ascontiguousarray(setup.surface_points(height, width), dtype)
+    maps_d = np.ascontiguousarray(maps, dtype)
+    out = np.empty((batch, 3, height, width), dtype)
+    out_buf = runtime.empty_device(out.nbytes)
+    buffers = [runtime.to_device(a) for a in (maps_d, points, geom)]
+    _launch("render_point", precision, batch * height * width, *buffers,
+            *(np.int32(n) for n in (batch, height, width)), out_buf)
+    runtime.from_device(out_buf, out)
+    return _output(out, svbrdf, precision)
