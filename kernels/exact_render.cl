@@ -25,7 +25,7 @@
  * multiple of BRDF_VECTOR_WIDTH); out [B, 3, H, W]. One work-item per (batch item, pixel); the
  * global size is padded to a multiple of the work-group size and the extra work-items return. */
 #ifndef BRDF_VECTOR_WIDTH
-#define BRDF_VECTOR_WIDTH 16
+#define BRDF_VECTOR_WIDTH 8
 #endif
 #include "brdf.h"
 

@@ -21,7 +21,11 @@ texel to the screen's plane. The GGX lobe is about ``alpha`` wide (``alpha = max
 2.5e-3)``, ``r_min`` the smallest roughness in the maps), and the sub-sample spacing
 ``theta / SS`` is kept below a third of it: ``SS = ceil(3 theta / alpha)``, clamped to ``[1, 8]``.
 With the default setup and a 256 x 256 pattern (``theta = 1/256``) this gives SS = 1 for
-``r >= 0.18``, 2 for ``r = 0.1`` and 5 for the smallest roughness (``r <= 0.05``).
+``r >= 0.11``, 2 for ``0.077 <= r < 0.11``, 3, 4 and at most 5 for ``r < 0.054`` (alpha's clamp).
+Measured on a glossy material (ks = 0.9) under a random 256 x 256 pattern, the brightest pixel's
+relative change from that SS to SS = 16 is 3e-5 (r = 0.2, SS = 1), 2e-4 (r = 0.1, SS = 2) and
+3.5e-3 (r = 0.05, SS = 5); the error falls as 1 / SS^2 (midpoint rule), so pass a larger
+``supersample`` where a tighter reference is needed.
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ NORMAL_TOLERANCE = 1e-3  # | |n| - 1 | allowed
 AUTO_SUPERSAMPLE_MAX = 8
 AUTO_SPACING_FRACTION = 1.0 / 3.0  # sub-sample spacing / lobe width
 SUPERSAMPLE_MAX = 64
-VECTOR_WIDTH = 16  # screen samples per vector in render_exact (BRDF_VECTOR_WIDTH)
+VECTOR_WIDTH = 8  # screen samples per vector in render_exact (BRDF_VECTOR_WIDTH)
 _KERNEL_FILE = "exact_render.cl"
 
 
@@ -162,7 +166,7 @@ def _emission(pattern: np.ndarray, ss: int, dtype: np.dtype) -> tuple[np.ndarray
     return out, wpad
 
 
-def _output(out: np.ndarray, like, precision: str) -> torch.Tensor:
+def _output(out: np.ndarray, like) -> torch.Tensor:
     result = torch.from_numpy(out)
     if isinstance(like, torch.Tensor) and like.device.type != "cpu":
         result = result.to(like.device)
@@ -190,7 +194,7 @@ def _render_exact(svbrdf, pattern, setup, supersample, precision, kernel_name: s
     _launch(kernel_name, precision, batch * height * width, *buffers,
             *(np.int32(n) for n in (batch, height, width, hp, wp, ss, wpad)), out_buf)
     runtime.from_device(out_buf, out)
-    return _output(out, svbrdf, precision)
+    return _output(out, svbrdf)
 
 
 def render_exact(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | None = None,
@@ -276,4 +280,4 @@ def render_point_light(svbrdf: torch.Tensor, light_position: Sequence[float], in
     _launch("render_point", precision, batch * height * width, *buffers,
             *(np.int32(n) for n in (batch, height, width)), out_buf)
     runtime.from_device(out_buf, out)
-    return _output(out, svbrdf, precision)
+    return _output(out, svbrdf)

@@ -20,10 +20,10 @@ FETCHES = {"paper": 0, "original": 1}
 RECORD_STRIDE = 12  # kernels/ltc_render.cl
 SCENE_STRIDE = 21
 # Eq. 6's constants: Delta = sigmoid(2 (a cos theta + b)). See benchmarks/calibrate_ltc.py.
-DELTA_A, DELTA_B = 10.0, 0.0
+DELTA_A, DELTA_B = 6.0, -0.5
 # Level of detail = log2(LOD_SCALE * d * max(Hp, Wp)), d the light plane's distance over the
 # light's size in LTC space (the lobe's footprint on the plane). See benchmarks/calibrate_ltc.py.
-LOD_SCALE = 0.5
+LOD_SCALE = 0.7
 # b_max of Eq. 5, in texture units: a p5 clamped this far uses the coarsest level.
 BIAS_MAX = 0.5
 # The fetch backward uses one private pyramid buffer per part (see fetch_backward_parts);

@@ -1,0 +1,55 @@
+"""Light patterns: the learned one's parametrisation and the fixed ones of the paper's ablation.
+
+The learned pattern is ``sigmoid(logits)``, so it always lies in (0, 1) and gradient steps never
+have to be clipped; zero logits are the paper's uniform grey start (0.5). Fixed patterns
+(Table 2): constant, linear light (a bright bar across the screen), step edge (Wang et al.
+2011), point light (a point source at the screen's centre, rendered with the point-light
+renderer), and a picked pattern read from an image.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+FIXED_PATTERNS = ("constant", "linear", "step", "point")
+LINEAR_LIGHT_WIDTH = 1 / 16  # fraction of the screen width lit by the linear light
+POINT_LIGHT_INTENSITY = 0.25  # radiant intensity of the point light, matched to the screen's power
+
+
+def logits_from_pattern(pattern: torch.Tensor, eps: float = 1e-4) -> torch.Tensor:
+    p = pattern.clamp(eps, 1 - eps)
+    return torch.log(p) - torch.log1p(-p)
+
+
+def pattern_from_logits(logits: torch.Tensor) -> torch.Tensor:
+    return torch.sigmoid(logits)
+
+
+def fixed_pattern(name: str, size: int) -> torch.Tensor:
+    """``[3, size, size]`` float32 in [0, 1] for one of :data:`FIXED_PATTERNS` (``point`` gives
+    the all-black screen: its light is the point source)."""
+    x = (torch.arange(size, dtype=torch.float32) + 0.5) / size
+    if name == "constant":
+        return torch.ones(3, size, size)
+    if name == "linear":  # a vertical bar of light through the screen's centre
+        bar = ((x - 0.5).abs() <= LINEAR_LIGHT_WIDTH / 2).float()
+        return bar[None, None, :].expand(3, size, size).clone()
+    if name == "step":  # left half dark, right half lit
+        return (x >= 0.5).float()[None, None, :].expand(3, size, size).clone()
+    if name == "point":
+        return torch.zeros(3, size, size)
+    raise ValueError(f"pattern: expected one of {', '.join(FIXED_PATTERNS)}, 'learned' or 'picked:PATH', got {name!r}")
+
+
+def read_pattern(path: str, size: int) -> torch.Tensor:
+    """A picked pattern from an image file (sRGB-decoded for 8/16-bit files), resized to size^2."""
+    import cv2
+
+    from .imageio import read_image
+
+    image = read_image(path, linearize=True)[..., :3]
+    if image.shape[2] == 1:
+        image = np.repeat(image, 3, axis=2)
+    image = cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
+    return torch.from_numpy(np.clip(image, 0, 1).transpose(2, 0, 1).copy()).float()

@@ -1,0 +1,479 @@
+"""Joint training of the reconstruction network and the light pattern (the paper's Eq. 3).
+
+Each step renders ground-truth SVBRDFs under the current pattern with the online renderer
+(``ltcrender.render``), predicts maps from the images, and updates the network by Eq. 7
+(``lambda_pix`` L1 + ``lambda_cadv`` conditional WGAN-GP) and the pattern by the renderer's
+backward pass. Everything random is drawn from (seed, step), so a resumed run repeats the
+uninterrupted one exactly. Runs under ``torchrun`` with DistributedDataParallel (gloo on CPU),
+the pattern a parameter shared by all ranks.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import os
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+
+import ltcrender
+from ltcrender.errors import InputError
+from ltcrender.geometry import CaptureSetup
+
+from . import losses, patterns, procedural
+from .metrics import map_rmse
+from .model import CHECKPOINT_FORMAT, ReconstructionModel, safe_load, safe_save
+from .network import DEFAULT_NET_CONFIG, PatchCritic, SVBRDFNet
+
+CSV_FIELDS = ("step", "loss", "pixel", "adversarial", "critic", "seconds")
+VALIDATION_FIELDS = ("step", "normal", "diffuse", "roughness", "specular", "average")
+
+
+@dataclass
+class TrainConfig:
+    """Every setting of a run (``svbrdf-train --print-config`` prints them as TOML)."""
+
+    out: str = "runs/train"
+    steps: int = 20000
+    size: int = 128  # map resolution
+    batch: int = 8  # global batch (split over ranks)
+    seed: int = 0
+    data: str = "procedural"  # or a folder of Deschaintre et al. 2018 strips
+    pattern: str = "learned"  # learned | constant | linear | step | point | picked:PATH
+    pattern_size: int = 256
+    lr: float = 5e-4  # network (Adam)
+    pattern_lr: float = 0.02  # pattern logits (Adam)
+    critic_lr: float = 1e-4
+    pixel_weight: float = losses.PIXEL_WEIGHT
+    adversarial_weight: float = losses.ADVERSARIAL_WEIGHT
+    critic: bool = True
+    noise: float = 0.01  # sensor noise, relative standard deviation of the input image
+    perturb: bool = False  # capture-perturbation augmentation (paper Fig. 5)
+    perturb_shift: float = 0.02  # std of the screen shift, fraction of l
+    perturb_tilt: float = 0.02  # std of the screen tilt, radians
+    perturb_intensity: float = 0.05  # std of the relative intensity error
+    log_every: int = 25
+    image_every: int = 500
+    val_every: int = 500
+    val_count: int = 16
+    checkpoint_every: int = 500
+    checkpoint_minutes: float = 5.0
+    threads: int = 0  # torch threads per rank (0: torch's default)
+    network: dict = field(default_factory=lambda: dict(DEFAULT_NET_CONFIG))
+    setup: dict = field(default_factory=lambda: CaptureSetup().to_dict())
+
+    def validate(self) -> None:
+        positive = ("steps", "size", "batch", "pattern_size", "log_every", "image_every", "val_every",
+                    "val_count", "checkpoint_every")
+        for name in positive:
+            if not isinstance(getattr(self, name), int) or getattr(self, name) <= 0:
+                raise InputError(f"config: {name} must be a positive integer, got {getattr(self, name)!r}")
+        for name in ("lr", "pattern_lr", "critic_lr", "checkpoint_minutes"):
+            if not getattr(self, name) > 0:
+                raise InputError(f"config: {name} must be positive, got {getattr(self, name)!r}")
+        for name in ("pixel_weight", "adversarial_weight", "noise", "perturb_shift", "perturb_tilt",
+                     "perturb_intensity"):
+            if not getattr(self, name) >= 0:
+                raise InputError(f"config: {name} must be >= 0, got {getattr(self, name)!r}")
+        if self.pattern not in ("learned", *patterns.FIXED_PATTERNS) and not self.pattern.startswith("picked:"):
+            raise InputError(f"config: pattern must be learned, {', '.join(patterns.FIXED_PATTERNS)} "
+                             f"or picked:PATH, got {self.pattern!r}")
+        try:
+            SVBRDFNet(**self.network)
+        except TypeError as exc:
+            raise InputError(f"config: [network] {exc}") from None
+        try:
+            CaptureSetup.from_dict({**CaptureSetup().to_dict(), **self.setup})
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"config: [setup] {exc}") from None
+
+    def capture_setup(self) -> CaptureSetup:
+        return CaptureSetup.from_dict({**CaptureSetup().to_dict(), **self.setup})
+
+    def to_toml(self) -> str:
+        lines = []
+        tables = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, dict):
+                tables[f.name] = value
+            else:
+                lines.append(f"{f.name} = {_toml_value(value)}")
+        for name, table in tables.items():
+            lines.append(f"\n[{name}]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+        return "\n".join(lines) + "\n"
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if v is None:
+        return '""'
+    return repr(v)
+
+
+def load_config(path: str | os.PathLike | None = None, overrides: dict | None = None) -> TrainConfig:
+    """Defaults, then the TOML file, then ``overrides``; unknown keys and bad values are InputError."""
+    values: dict = {}
+    if path is not None:
+        try:
+            with open(path, "rb") as f:
+                values = tomllib.load(f)
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read config ({exc.strerror})") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError(f"{path}: not valid TOML ({exc})") from None
+    values.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    defaults = TrainConfig()
+    known = {f.name: f for f in dataclasses.fields(TrainConfig)}
+    kwargs = {}
+    for key, value in values.items():
+        if key not in known:
+            raise InputError(f"config: unknown key {key!r} (known: {', '.join(known)})")
+        default = getattr(defaults, key)
+        if isinstance(default, dict):
+            if not isinstance(value, dict):
+                raise InputError(f"config: {key} must be a table")
+            unknown = set(value) - set(default)
+            if unknown:
+                raise InputError(f"config: unknown key(s) {', '.join(sorted(unknown))} in [{key}]")
+            value = {**default, **value}
+        elif isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise InputError(f"config: {key} must be true or false, got {value!r}")
+        elif isinstance(default, int):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise InputError(f"config: {key} must be an integer, got {value!r}")
+        elif isinstance(default, float):
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise InputError(f"config: {key} must be a number, got {value!r}")
+            value = float(value)
+        elif isinstance(default, str) and not isinstance(value, str):
+            raise InputError(f"config: {key} must be a string, got {value!r}")
+        kwargs[key] = value
+    config = TrainConfig(**kwargs)
+    config.validate()
+    return config
+
+
+class PatternParameter(torch.nn.Module):
+    """The learnable pattern, ``sigmoid(logits)`` (uniform grey 0.5 at the start)."""
+
+    def __init__(self, size: int) -> None:
+        super().__init__()
+        self.logits = torch.nn.Parameter(torch.zeros(3, size, size))
+
+    def forward(self) -> torch.Tensor:
+        return patterns.pattern_from_logits(self.logits)
+
+
+def _world() -> tuple[int, int]:
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+class Trainer:
+    """One run: models, optimisers, data, checkpoints and logs."""
+
+    def __init__(self, config: TrainConfig) -> None:
+        self.config = config
+        self.rank, self.world = _world()
+        if config.batch % self.world:
+            raise InputError(f"config: batch {config.batch} is not divisible by the {self.world} ranks")
+        self.out = Path(config.out)
+        self.setup = config.capture_setup()
+        torch.manual_seed(config.seed)  # initial weights: the same on every rank
+        self.net = SVBRDFNet(**config.network)
+        self.critic = PatchCritic() if config.critic and config.adversarial_weight > 0 else None
+        self.learned = config.pattern == "learned"
+        self.pattern_module = PatternParameter(config.pattern_size) if self.learned else None
+        if config.pattern.startswith("picked:"):
+            self.fixed = patterns.read_pattern(config.pattern.split(":", 1)[1], config.pattern_size)
+        elif not self.learned:
+            self.fixed = patterns.fixed_pattern(config.pattern, config.pattern_size)
+        self.net_ddp, self.critic_ddp, self.pattern_ddp = self.net, self.critic, self.pattern_module
+        if self.world > 1:
+            from torch.nn.parallel import DistributedDataParallel as DDP
+
+            self.net_ddp = DDP(self.net)
+            self.critic_ddp = DDP(self.critic) if self.critic else None
+            self.pattern_ddp = DDP(self.pattern_module) if self.learned else None
+        self.opt_net = torch.optim.Adam(self.net.parameters(), lr=config.lr, betas=(0.9, 0.9))
+        self.opt_pattern = (torch.optim.Adam(self.pattern_module.parameters(), lr=config.pattern_lr)
+                            if self.learned else None)
+        self.opt_critic = (torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr, betas=(0.5, 0.9))
+                           if self.critic else None)
+        self.step = 0
+        self.timing = {"data": 0.0, "render": 0.0, "network": 0.0, "critic": 0.0}
+        self.val_images = None
+        self.writer = None
+
+    # ----------------------------------------------------------------- pieces
+    def pattern(self) -> torch.Tensor:
+        return self.pattern_ddp() if self.learned else self.fixed
+
+    def current_pattern(self) -> torch.Tensor:
+        with torch.no_grad():
+            return self.pattern_module().detach().clone() if self.learned else self.fixed.clone()
+
+    def batch_materials(self, step: int) -> torch.Tensor:
+        per_rank = self.config.batch // self.world
+        first = (step * self.config.batch + self.rank * per_rank) % procedural.TRAIN_SEED_LIMIT
+        seeds = [procedural.train_seed((first + k) % procedural.TRAIN_SEED_LIMIT) for k in range(per_rank)]
+        if self.config.data != "procedural":
+            return self._strip_dataset().materials(seeds)
+        return procedural.generate_batch(seeds, self.config.size)
+
+    def _strip_dataset(self):
+        if not hasattr(self, "_strips"):
+            from .deschaintre import DeschaintreDataset
+
+            self._strips = _StripSource(DeschaintreDataset(self.config.data, crop=self.config.size,
+                                                           train=True, seed=self.config.seed))
+        return self._strips
+
+    def step_setup(self, step: int) -> CaptureSetup:
+        c = self.config
+        if not c.perturb:
+            return self.setup
+        rng = np.random.default_rng((c.seed, step, 7))
+        s = self.setup
+        return dataclasses.replace(
+            s, light_shift=tuple(rng.normal(0, c.perturb_shift * s.l, 2)),
+            light_tilt=tuple(np.clip(rng.normal(0, c.perturb_tilt, 2), -0.5, 0.5)),
+            intensity=float(s.intensity * max(0.2, 1 + rng.normal(0, c.perturb_intensity))))
+
+    def render(self, maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
+        if self.config.pattern == "point":
+            from ltcrender.exact import render_point_light
+
+            return render_point_light(maps, setup.light_center(), patterns.POINT_LIGHT_INTENSITY * setup.intensity,
+                                      setup)
+        return ltcrender.render(maps, pattern, setup)
+
+    def add_noise(self, image: torch.Tensor, step: int) -> torch.Tensor:
+        if not self.config.noise:
+            return image
+        g = torch.Generator().manual_seed(hash((self.config.seed, step, self.rank, 11)) & 0x7FFFFFFF)
+        return (image * (1 + self.config.noise * torch.randn(image.shape, generator=g))).clamp_min(0)
+
+    # ----------------------------------------------------------------- one step
+    def train_step(self) -> dict[str, float]:
+        c = self.config
+        step = self.step
+        t0 = time.perf_counter()
+        maps = self.batch_materials(step)
+        t1 = time.perf_counter()
+        pattern = self.pattern()
+        image = self.add_noise(self.render(maps, pattern, self.step_setup(step)), step)
+        t2 = time.perf_counter()
+        logs = {"critic": 0.0}
+        if self.critic is not None:
+            with torch.no_grad():
+                fake = self.net(image.detach())
+            g = torch.Generator().manual_seed(hash((c.seed, step, self.rank, 3)) & 0x7FFFFFFF)
+            loss_c = losses.critic_loss(self.critic_ddp, image.detach(), maps, fake, generator=g)
+            self.opt_critic.zero_grad(set_to_none=True)
+            loss_c.backward()
+            self.opt_critic.step()
+            logs["critic"] = float(loss_c)
+        t3 = time.perf_counter()
+        pred = self.net_ddp(image)
+        if self.critic is not None:
+            for p in self.critic.parameters():
+                p.requires_grad_(False)
+        total, terms = losses.generator_loss(self.critic_ddp, image, pred, maps, c.pixel_weight,
+                                             c.adversarial_weight if self.critic is not None else 0.0)
+        self.opt_net.zero_grad(set_to_none=True)
+        if self.opt_pattern:
+            self.opt_pattern.zero_grad(set_to_none=True)
+        total.backward()
+        if self.critic is not None:
+            for p in self.critic.parameters():
+                p.requires_grad_(True)
+        self.opt_net.step()
+        if self.opt_pattern:
+            self.opt_pattern.step()
+        t4 = time.perf_counter()
+        self.timing["data"] += t1 - t0
+        self.timing["render"] += t2 - t1
+        self.timing["critic"] += t3 - t2
+        self.timing["network"] += t4 - t3
+        self.step += 1
+        return {"step": self.step, "loss": terms["total"], "pixel": terms["pixel"],
+                "adversarial": terms.get("adversarial", 0.0), "critic": logs["critic"]}
+
+    # ----------------------------------------------------------------- validation
+    @torch.no_grad()
+    def validate(self) -> dict[str, float]:
+        c = self.config
+        if self.val_images is None:
+            seeds = procedural.test_seeds(c.val_count)
+            self.val_maps = procedural.generate_batch(seeds, c.size)
+        image = self.render(self.val_maps, self.current_pattern(), self.setup)
+        pred = torch.cat([self.net(image[i:i + 8]) for i in range(0, len(image), 8)])
+        self.val_images = image
+        return map_rmse(pred, self.val_maps)
+
+    # ----------------------------------------------------------------- checkpoints
+    def state(self) -> dict:
+        return {
+            "format": CHECKPOINT_FORMAT, "step": self.step, "config": dataclasses.asdict(self.config),
+            "net_config": self.net.config(), "net": self.net.state_dict(), "opt_net": self.opt_net.state_dict(),
+            "critic": self.critic.state_dict() if self.critic else {},
+            "opt_critic": self.opt_critic.state_dict() if self.critic else {},
+            "pattern_logits": self.pattern_module.logits.detach().clone() if self.learned else torch.empty(0),
+            "opt_pattern": self.opt_pattern.state_dict() if self.opt_pattern else {},
+            "pattern": self.current_pattern(), "setup": self.setup.to_dict(),
+        }
+
+    def save_checkpoint(self) -> None:
+        if self.rank != 0:
+            return
+        self.out.mkdir(parents=True, exist_ok=True)
+        safe_save(self.state(), self.out / "checkpoint.pt")
+        self.export_model(self.out / "model.pt")
+        from .imageio import write_exr, write_png
+        from .encoding import linear_to_srgb
+
+        pattern = self.current_pattern()
+        write_png(self.out / "pattern.png", linear_to_srgb(pattern).permute(1, 2, 0).numpy(), bits=8)
+        write_exr(self.out / "pattern.exr", {n: pattern[i].numpy() for i, n in enumerate("RGB")},
+                  {"svbrdf_step": str(self.step)})
+
+    def export_model(self, path: str | os.PathLike) -> None:
+        info = {"steps": self.step, "pattern_kind": self.config.pattern, "size": self.config.size}
+        ReconstructionModel(self.net, self.current_pattern(), self.setup, info).save(path)
+        self.net.train()
+
+    def load_checkpoint(self, path: str | os.PathLike) -> None:
+        data = safe_load(path, CHECKPOINT_FORMAT)
+        try:
+            self.net.load_state_dict(data["net"])
+            self.opt_net.load_state_dict(data["opt_net"])
+            if self.critic:
+                self.critic.load_state_dict(data["critic"])
+                self.opt_critic.load_state_dict(data["opt_critic"])
+            if self.learned:
+                with torch.no_grad():
+                    self.pattern_module.logits.copy_(data["pattern_logits"])
+                self.opt_pattern.load_state_dict(data["opt_pattern"])
+            self.step = int(data["step"])
+        except (KeyError, RuntimeError, ValueError, TypeError) as exc:
+            detail = str(exc).strip().splitlines()[0][:160]
+            raise InputError(f"{path}: checkpoint does not match this configuration ({detail})") from None
+
+
+class _StripSource:
+    """Training materials from a Deschaintre-layout folder, indexed like procedural seeds."""
+
+    def __init__(self, dataset) -> None:
+        self.dataset = dataset
+
+    def materials(self, seeds: list[int]) -> torch.Tensor:
+        return torch.stack([self.dataset[s % len(self.dataset)][1] for s in seeds])
+
+
+def _truncate_csv(path: Path, step: int) -> None:
+    """Drop rows logged after ``step`` (a resumed run rewrites them)."""
+    if not path.exists():
+        return
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        return
+    kept = [rows[0]] + [r for r in rows[1:] if r and int(r[0]) <= step]
+    with open(path, "w", newline="") as f:
+        csv.writer(f).writerows(kept)
+
+
+def train(config: TrainConfig, resume: bool = False,
+          progress: Callable[[int, int, dict], None] | None = None) -> Trainer:
+    """Run (or resume) a training run; returns the trainer at the end."""
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    if "WORLD_SIZE" in os.environ and int(os.environ["WORLD_SIZE"]) > 1 and not dist.is_initialized():
+        dist.init_process_group("gloo")
+    trainer = Trainer(config)
+    out = trainer.out
+    if trainer.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        if not os.access(out, os.W_OK):
+            raise InputError(f"{out}: output folder is not writable")
+        (out / "config.toml").write_text(config.to_toml())
+    checkpoint = out / "checkpoint.pt"
+    if resume and checkpoint.exists():
+        trainer.load_checkpoint(checkpoint)
+    log_path, val_path = out / "log.csv", out / "validation.csv"
+    if trainer.rank == 0:
+        for path, fields in ((log_path, CSV_FIELDS), (val_path, VALIDATION_FIELDS)):
+            if resume:
+                _truncate_csv(path, trainer.step)
+            if not path.exists() or not resume:
+                with open(path, "w", newline="") as f:
+                    csv.writer(f).writerow(fields)
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+
+            trainer.writer = SummaryWriter(str(out / "tensorboard"), purge_step=trainer.step or None)
+        except ImportError:  # pragma: no cover - tensorboard is a dependency
+            trainer.writer = None
+    last_save = time.perf_counter()
+    start = time.perf_counter()
+    while trainer.step < config.steps:
+        row = trainer.train_step()
+        row["seconds"] = time.perf_counter() - start
+        step = trainer.step
+        if trainer.rank == 0:
+            with open(log_path, "a", newline="") as f:
+                csv.writer(f).writerow([row[k] if k != "seconds" else f"{row[k]:.3f}" for k in CSV_FIELDS])
+            if trainer.writer and step % config.log_every == 0:
+                for k in ("loss", "pixel", "adversarial", "critic"):
+                    trainer.writer.add_scalar(f"train/{k}", row[k], step)
+                for k, v in trainer.timing.items():
+                    trainer.writer.add_scalar(f"time/{k}", v / max(step, 1), step)
+            if step % config.val_every == 0 or step == config.steps:
+                val = trainer.validate()
+                with open(val_path, "a", newline="") as f:
+                    csv.writer(f).writerow([step] + [f"{val[k]:.5f}" for k in VALIDATION_FIELDS[1:]])
+                row["validation"] = val
+                if trainer.writer:
+                    for k, v in val.items():
+                        trainer.writer.add_scalar(f"validation/rmse_{k}", v, step)
+            if trainer.writer and (step % config.image_every == 0 or step == config.steps):
+                from .encoding import linear_to_srgb
+
+                trainer.writer.add_image("pattern", linear_to_srgb(trainer.current_pattern()), step)
+                if trainer.val_images is not None:
+                    trainer.writer.add_image("validation_input", linear_to_srgb(trainer.val_images[0]), step)
+        if progress:
+            progress(step, config.steps, row)
+        due = step % config.checkpoint_every == 0 or time.perf_counter() - last_save > 60 * config.checkpoint_minutes
+        if due or step == config.steps:
+            trainer.save_checkpoint()
+            last_save = time.perf_counter()
+    if trainer.writer:
+        trainer.writer.close()
+    return trainer
+
+
+def timing_split(trainer: Trainer) -> dict[str, float]:
+    """Seconds per step spent in data, renderer, network and critic so far."""
+    steps = max(trainer.step, 1)
+    return {k: v / steps for k, v in trainer.timing.items()}
+
+
+__all__ = ["TrainConfig", "load_config", "train", "Trainer", "timing_split"]
