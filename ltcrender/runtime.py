@@ -69,7 +69,7 @@ def _pick_device(cl):
     wanted = os.environ.get(DEVICE_ENV)
     if wanted:
         name, _, index = wanted.partition(":")
-        matches = [(p, d) for p, d in candidates if name.lower() in (p.name + " " + d.name).lower()]
+        matches = [(p, d) for p, d in candidates if name.lower() in f"{p.name} {p.version} {d.name}".lower()]
         if not matches:
             found = "; ".join(f"{p.name.strip()} / {d.name.strip()}" for p, d in candidates)
             raise DeviceError(f"{DEVICE_ENV}={wanted!r} matches no OpenCL device (found: {found})")

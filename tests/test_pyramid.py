@@ -186,10 +186,9 @@ def test_adjoint_dot_product_per_level(hw, precision):
         lhs, rhs = float(dx @ y), float(x.astype(runtime.real_dtype(precision)) @ aty)
         assert lhs == pytest.approx(rhs, rel=tol, abs=tol), f"level {k}"
         # and against the oracle's autograd (the vector-Jacobian product of one level)
-        xt = torch.from_numpy(x.reshape(3, layout[k][1], layout[k][0])).requires_grad_(True)
-        (yt,) = torch.autograd.grad(torch_ltc.pyramid(xt)[1], xt, torch.from_numpy(y.reshape(3, *dx.shape[:0],
-                                                                                              layout[k + 1][1],
-                                                                                              layout[k + 1][0])))
+        (w0, h0, _), (w1, h1, _) = layout[k], layout[k + 1]
+        xt = torch.from_numpy(x.reshape(3, h0, w0)).requires_grad_(True)
+        (yt,) = torch.autograd.grad(torch_ltc.pyramid(xt)[1], xt, torch.from_numpy(y.reshape(3, h1, w1)))
         np.testing.assert_allclose(aty, yt.numpy().ravel(), rtol=0, atol=tol)
 
 
