@@ -87,7 +87,7 @@ class TrainConfig:
                              f"or picked:PATH, got {self.pattern!r}")
         try:
             SVBRDFNet(**self.network)
-        except TypeError as exc:
+        except (TypeError, ValueError) as exc:
             raise InputError(f"config: [network] {exc}") from None
         try:
             CaptureSetup.from_dict({**CaptureSetup().to_dict(), **self.setup})
@@ -289,7 +289,7 @@ class Trainer:
             self.opt_critic.zero_grad(set_to_none=True)
             loss_c.backward()
             self.opt_critic.step()
-            logs["critic"] = float(loss_c)
+            logs["critic"] = loss_c.item()
         t3 = time.perf_counter()
         pred = self.net_ddp(image)
         if self.critic is not None:
@@ -410,7 +410,10 @@ def train(config: TrainConfig, resume: bool = False,
     trainer = Trainer(config)
     out = trainer.out
     if trainer.rank == 0:
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{out}: cannot create the output folder ({exc.strerror})") from None
         if not os.access(out, os.W_OK):
             raise InputError(f"{out}: output folder is not writable")
         (out / "config.toml").write_text(config.to_toml())

@@ -255,7 +255,8 @@ def spherical_quadrature(r, cos_t, masking, n=1024):
 
 
 # (roughness, view angle in degrees): smooth to rough, normal to grazing view
-FURNACE_CELLS = [(0.0, 0.0), (0.05, 60.0), (0.2, 0.0), (0.2, 45.0), (0.5, 75.0), (1.0, 0.0), (1.0, 60.0), (1.0, 85.0)]
+FURNACE_CELLS = [(0.0, 0.0), (0.05, 60.0), (0.2, 0.0), (0.2, 45.0), (0.3, 0.0), (0.5, 75.0), (1.0, 0.0), (1.0, 60.0),
+                 (1.0, 85.0)]
 
 
 def moments_of(cells, masking, samples, precision="double"):
@@ -297,10 +298,10 @@ def test_white_furnace_norm_at_most_one(masking):
 def test_white_furnace_norm_equals_quadrature(masking):
     """``moments``: norm, fresnel and average direction against the half-vector quadrature.
 
-    With 512 samples per axis they agree to 6e-4 (mostly the quadrature's own error). With the fitter's 64 (MOMENT_SAMPLES) the
-    midpoint grid of visible normals does not resolve the edge where reflections cross the
-    horizon (the VNDF weight jumps to 0 there): norm is off by up to ~7e-3 around r = 0.2-0.3,
-    so that is checked to 8e-3 only (see the report of the LTC fit tests).
+    With 512 samples per axis they agree to 6e-4 (mostly the quadrature's own error). With the
+    fitter's 64 (MOMENT_SAMPLES) the midpoint grid of visible normals does not resolve the edge
+    where reflections cross the horizon (the VNDF weight jumps to 0 there): norm is off by up to
+    ~7e-3 around r = 0.2-0.3, so that is checked to 8e-3 only.
     """
     cells = FURNACE_CELLS if masking == "height-correlated" else [(0.2, 45.0), (0.5, 75.0), (1.0, 85.0)]
     fine = moments_of(cells, masking, 512)
@@ -376,7 +377,8 @@ def test_vndf_histogram_matches_pdf(alpha, theta_v_deg):
     _, l = kp.vndf_sample(np.tile(v, (k, 1)), np.full(k, alpha), rng.random(k), rng.random(k))
     n_mu, n_phi, sub = 40, 64, 8
     if alpha < 0.2:  # narrow lobe: bins around the mirror direction only (phi near pi, mu near cos)
-        mu_edges = np.linspace(math.cos(math.radians(theta_v_deg + 25)), math.cos(math.radians(theta_v_deg - 25)), n_mu + 1)
+        lo, hi = math.cos(math.radians(theta_v_deg + 25)), math.cos(math.radians(theta_v_deg - 25))
+        mu_edges = np.linspace(lo, hi, n_mu + 1)
         phi_edges = np.linspace(np.pi - 0.8, np.pi + 0.8, n_phi + 1)
     else:
         mu_edges, phi_edges = np.linspace(0, 1, n_mu + 1), np.linspace(0, 2 * np.pi, n_phi + 1)

@@ -274,6 +274,26 @@ def test_single_axis_tilts(angle):
     np.testing.assert_allclose(polygon_normal(c), [-math.sin(angle), 0, -math.cos(angle)], atol=1e-14)
 
 
+def rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Right-handed rotation matrix about a unit axis (Rodrigues' formula)."""
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+
+
+@pytest.mark.parametrize("tilt", [(0.05, -0.08), (0.3, 0.4), (-0.2, 0.25)])
+def test_light_tilt_order(tilt):
+    """The order of the two tilts (CONVENTIONS section 7 leaves it open; ltcrender.geometry
+    documents it): first about the screen's x axis, then about the (fixed) y axis through the
+    centre. The other order differs at second order in the angles, which this resolves."""
+    setup = CaptureSetup(light_tilt=tilt)
+    flat = CaptureSetup().light_corners()
+    centre = flat.mean(0)
+    r = rodrigues(np.array([0.0, 1.0, 0.0]), tilt[1]) @ rodrigues(np.array([1.0, 0.0, 0.0]), tilt[0])
+    np.testing.assert_allclose(setup.light_corners(), centre + (flat - centre) @ r.T, rtol=0, atol=1e-14)
+    other = rodrigues(np.array([1.0, 0.0, 0.0]), tilt[0]) @ rodrigues(np.array([0.0, 1.0, 0.0]), tilt[1])
+    assert np.abs(setup.light_corners() - (centre + (flat - centre) @ other.T)).max() > 1e-4
+
+
 def test_intensity_and_perturbations_leave_camera_and_sample_alone():
     a = CaptureSetup()
     b = CaptureSetup(light_shift=(0.1, 0.2), light_tilt=(0.1, 0.1), intensity=2.0)

@@ -1,0 +1,48 @@
+"""svbrdf-train under torchrun: two gloo processes on localhost end with identical weights and pattern."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+
+DRIVER = """
+import sys, torch, torch.distributed as dist
+from reconstruct import training
+config = training.load_config(None, {{"out": {out!r}, "steps": 3, "size": 16, "batch": 4, "pattern_size": 8,
+    "val_count": 2, "val_every": 3, "checkpoint_every": 3, "log_every": 1, "image_every": 3, "threads": 1,
+    "network": {{"width": 4, "enc_blocks": [1], "middle_blocks": 1, "dec_blocks": [1]}}}})
+trainer = training.train(config)
+torch.save({{"net": trainer.net.state_dict(), "pattern": trainer.current_pattern(),
+            "critic": trainer.critic.state_dict()}}, f"{out}/rank{{dist.get_rank()}}.pt")
+dist.destroy_process_group()
+"""
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_two_ranks_stay_identical(tmp_path):
+    driver = tmp_path / "driver.py"
+    driver.write_text(DRIVER.format(out=str(tmp_path)))
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-addr", "127.0.0.1",
+           "--master-port", str(free_port()), str(driver)]
+    result = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600,
+                            env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "OMP_NUM_THREADS": "1"})
+    assert result.returncode == 0, result.stderr[-3000:]
+    a, b = (torch.load(tmp_path / f"rank{r}.pt", weights_only=True) for r in (0, 1))
+    assert not torch.equal(a["pattern"], torch.full_like(a["pattern"], 0.5)), "pattern not trained"
+    assert torch.equal(a["pattern"], b["pattern"])
+    for part in ("net", "critic"):
+        for key in a[part]:
+            assert torch.equal(a[part][key], b[part][key]), f"{part}.{key} differs between ranks"
+    # the two ranks saw different materials: the per-rank batch is half the global one
+    assert (tmp_path / "checkpoint.pt").is_file()

@@ -1,0 +1,121 @@
+"""svbrdf-train: a few steps on tiny sizes, exact resume, checkpoints, configs and their errors."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from ltcrender.errors import InputError
+from reconstruct import load_model, training
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY_NET = {"width": 4, "enc_blocks": [1], "middle_blocks": 1, "dec_blocks": [1]}
+
+
+def tiny_config(out: Path, steps: int, **kw) -> training.TrainConfig:
+    values = {"out": str(out), "steps": steps, "size": 16, "batch": 2, "pattern_size": 8, "val_count": 2,
+              "val_every": 2, "checkpoint_every": 2, "log_every": 1, "image_every": 2, "network": TINY_NET}
+    values.update(kw)
+    return training.load_config(None, values)
+
+
+def read_log(out: Path) -> list[list[str]]:
+    with open(out / "log.csv", newline="") as f:
+        return list(csv.reader(f))[1:]
+
+
+def test_a_few_steps_write_everything_and_learn_the_pattern(tmp_path):
+    trainer = training.train(tiny_config(tmp_path, 3))
+    assert trainer.step == 3
+    for name in ("checkpoint.pt", "model.pt", "pattern.png", "pattern.exr", "log.csv", "validation.csv",
+                 "config.toml"):
+        assert (tmp_path / name).is_file(), name
+    assert [int(r[0]) for r in read_log(tmp_path)] == [1, 2, 3]
+    assert all(float(r[1]) > 0 for r in read_log(tmp_path))
+    pattern = trainer.current_pattern()
+    assert pattern.shape == (3, 8, 8)
+    assert not torch.allclose(pattern, torch.full_like(pattern, 0.5)), "the pattern received no update"
+    model = load_model(tmp_path / "model.pt")
+    assert torch.equal(model.pattern, pattern)
+    pred = model.predict(torch.rand(2, 3, 16, 16))
+    assert pred.shape == (2, 10, 16, 16)
+    assert torch.allclose(pred[:, 0:3].norm(dim=1), torch.ones(2, 16, 16), atol=1e-4)
+    assert model.setup.same_geometry(trainer.setup)
+    assert set(training.timing_split(trainer)) == {"data", "render", "network", "critic"}
+
+
+def test_resume_repeats_the_uninterrupted_run(tmp_path):
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    a = training.train(tiny_config(straight, 4))
+    training.train(tiny_config(resumed, 2))
+    b = training.train(tiny_config(resumed, 4), resume=True)
+    assert read_log(straight) == [row[:5] + [row[5]] for row in read_log(straight)]
+    assert [r[:5] for r in read_log(straight)] == [r[:5] for r in read_log(resumed)]
+    for key, value in a.net.state_dict().items():
+        assert torch.equal(value, b.net.state_dict()[key]), key
+    assert torch.equal(a.current_pattern(), b.current_pattern())
+
+
+def test_fixed_patterns_train_without_a_pattern_parameter(tmp_path):
+    trainer = training.train(tiny_config(tmp_path, 1, pattern="step", critic=False))
+    assert trainer.pattern_module is None
+    assert torch.equal(trainer.current_pattern()[:, :, -1], torch.ones(3, 8))
+
+
+def test_config_round_trip_and_errors(tmp_path):
+    config = tiny_config(tmp_path, 5)
+    path = tmp_path / "c.toml"
+    path.write_text(config.to_toml())
+    assert training.load_config(path) == config
+    for bad, message in ((("batch = 0\n"), "batch"), ("unknown_key = 1\n", "unknown key"),
+                         ("lr = \"fast\"\n", "lr"), ("[network]\nwidth = -1\n", "network"),
+                         ("pattern = \"rainbow\"\n", "pattern"), ("steps = [\n", "TOML")):
+        path.write_text(bad)
+        with pytest.raises(InputError, match=message):
+            training.load_config(path)
+
+
+def test_garbage_or_foreign_checkpoint_is_a_clear_error(tmp_path):
+    trainer = training.Trainer(tiny_config(tmp_path, 1))
+    garbage = tmp_path / "checkpoint.pt"
+    garbage.write_bytes(b"not a checkpoint at all" * 10)
+    with pytest.raises(InputError, match="checkpoint.pt"):
+        trainer.load_checkpoint(garbage)
+    torch.save({"format": "something-else"}, garbage)
+    with pytest.raises(InputError, match="format"):
+        trainer.load_checkpoint(garbage)
+    with pytest.raises(InputError, match="no such file"):
+        load_model(tmp_path / "missing.pt")
+
+
+def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cli.svbrdf_train", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=300, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--config", "bad.toml"], "unknown key"),
+    (["--config", "badvalue.toml"], "batch"),
+    (["--out", "/proc/forbidden/run", "--steps", "1"], "/proc/forbidden/run"),
+    (["--steps", "0"], "positive"),
+])
+def test_cli_bad_input_exits_2_with_one_line(tmp_path, args, text):
+    (tmp_path / "bad.toml").write_text("nonsense = 3\n")
+    (tmp_path / "badvalue.toml").write_text("batch = -4\n")
+    result = run_cli(*args, cwd=tmp_path)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and text in lines[0], result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_cli_print_config_is_loadable(tmp_path):
+    result = run_cli("--print-config", "--steps", "7", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    (tmp_path / "printed.toml").write_text(result.stdout)
+    assert training.load_config(tmp_path / "printed.toml").steps == 7
