@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -46,6 +47,11 @@ def writable_file(text: str) -> Path:
         raise argparse.ArgumentTypeError(f"{path}: folder {folder} does not exist")
     if not os.access(folder, os.W_OK):
         raise argparse.ArgumentTypeError(f"{path}: folder {folder} is not writable")
+    try:  # os.access says yes to root everywhere (read-only mounts, /proc, /sys): try it
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
+            pass
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"{path}: folder {folder} is not writable ({exc.strerror})") from None
     return path
 
 

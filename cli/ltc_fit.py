@@ -42,8 +42,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> int:
         from ltcrender import fitting, report
-        from ltcrender.tables import LTCTable
         from ltcrender.errors import InputError
+        from ltcrender.tables import LTCTable
 
         if args.samples % 4:
             raise InputError(f"--samples: must be a multiple of 4, got {args.samples}")

@@ -48,11 +48,12 @@ inline int clip_quad_to_horizon(const real3 *q, real3 *out)
  * direction of the cosine distribution. */
 inline real3 polygon_form_factor(const real3 *p, int n)
 {
+    real3 u[POLY_MAX_VERTS];
+    for (int i = 0; i < n; ++i)
+        u[i] = normalize(p[i]);
     real3 f = (real3)(0, 0, 0);
-    for (int i = 0; i < n; ++i) {
-        int j = (i + 1 == n) ? 0 : i + 1;
-        f += edge_integral(normalize(p[i]), normalize(p[j]));
-    }
+    for (int i = 0; i < n; ++i)
+        f += edge_integral(u[i], u[(i + 1 == n) ? 0 : i + 1]);
     return f / TWO_PI_R;
 }
 

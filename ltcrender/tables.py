@@ -129,6 +129,8 @@ class LTCTable:
 
     @classmethod
     def _from_parts(cls, path, channels, meta, masking) -> LTCTable:
+        if not isinstance(meta, dict):
+            raise InputError(f"{path}: table metadata is not a JSON object")
         if meta.get("ltc_format") != FORMAT:
             raise InputError(f"{path}: not an LTC table of format {FORMAT} (ltc_format={meta.get('ltc_format')!r})")
         if meta.get("ltc_brdf") != BRDF:
@@ -141,7 +143,10 @@ class LTCTable:
         missing = [c for c in CHANNELS if c not in channels]
         if missing:
             raise InputError(f"{path}: missing channels {', '.join(missing)}")
-        size = int(meta.get("ltc_size", -1))
+        try:
+            size = int(meta.get("ltc_size", -1))
+        except (TypeError, ValueError):
+            raise InputError(f"{path}: ltc_size={meta.get('ltc_size')!r} is not an integer") from None
         shapes = {c: channels[c].shape for c in CHANNELS}
         if any(s != (size, size) for s in shapes.values()) or size < 2:
             raise InputError(f"{path}: channel sizes {set(shapes.values())} do not match ltc_size={size}")

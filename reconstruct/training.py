@@ -14,12 +14,12 @@ import csv
 import dataclasses
 import os
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import tomllib
 import torch
 import torch.distributed as dist
 
@@ -346,8 +346,8 @@ class Trainer:
         self.out.mkdir(parents=True, exist_ok=True)
         safe_save(self.state(), self.out / "checkpoint.pt")
         self.export_model(self.out / "model.pt")
-        from .imageio import write_exr, write_png
         from .encoding import linear_to_srgb
+        from .imageio import write_exr, write_png
 
         pattern = self.current_pattern()
         write_png(self.out / "pattern.png", linear_to_srgb(pattern).permute(1, 2, 0).numpy(), bits=8)
