@@ -15,6 +15,9 @@
 #include "brdf.h"
 
 #define FETCH_PAPER 0
+/* A corner replaces p5 (or an earlier corner) only if its weight is larger by this fraction:
+ * when p5 is clamped onto a corner the two weights tie, and rounding must not decide. */
+#define FETCH_TIE ((real)1e-5)
 #define FETCH_ORIGINAL 1
 /* Per pixel, the forward pass records what its backward needs:
  * (u, v, lod) of the specular and diffuse fetches, then the RGB factors multiplying them. */
@@ -67,9 +70,8 @@ inline real fetch_weight(real3 p, real3 np)
     return fmax(p.z, (real)0) * fabs(dot(np, p)) / (d2 * d2);
 }
 
-/* Where to fetch the filtered pattern for the (transformed) quad q with form factor vector ff:
- * returns (u, v, lod). */
-inline real3 fetch_point(const real3 *q, real3 ff, int mode, int n_levels, int texels, real lod_scale,
+/* Where to fetch the filtered pattern for the (transformed) quad q: returns (u, v, lod). */
+inline real3 fetch_point(const real3 *q, int mode, int n_levels, int texels, real lod_scale,
                          real bias_max)
 {
     real3 e1 = q[1] - q[0], e2 = q[3] - q[0];
@@ -86,9 +88,11 @@ inline real3 fetch_point(const real3 *q, real3 ff, int mode, int n_levels, int t
         real2 uv = clamp(plane_uv(q, foot), (real)0, (real)1);
         return (real3)(uv.x, uv.y, lod);
     }
-    /* p_it: the average direction of the cosine over the polygon, met with the light plane */
-    real den = dot(np, ff);
-    real3 p_it = fabs(den) > REAL_EPS && dot(np, q[0]) / den > (real)0 ? ff * (dot(np, q[0]) / den) : foot;
+    /* p_it: the clamped cosine's average direction (+z in LTC space) met with the light plane;
+     * a plane the axis does not meet in front of the point falls back to the foot point */
+    real den = np.z;
+    real3 p_it = fabs(den) > REAL_EPS && dot(np, q[0]) / den > (real)0 ?
+                 (real3)(0, 0, dot(np, q[0]) / den) : foot;
     real2 uv_it = plane_uv(q, p_it);
     real2 uv5 = clamp(uv_it, (real)0, (real)1);
     real3 p5 = q[0] + uv5.x * e1 + uv5.y * e2;
@@ -98,7 +102,7 @@ inline real3 fetch_point(const real3 *q, real3 ff, int mode, int n_levels, int t
     int chose_p5 = 1;
     for (int k = 0; k < 4; ++k) {
         real w = fetch_weight(q[k], np);
-        if (w > best) {
+        if (w > best * ((real)1 + FETCH_TIE)) {
             best = w;
             uv = corner_uv[k];
             chose_p5 = 0;
@@ -157,12 +161,12 @@ __kernel void ltc_render(__global const real *svbrdf, int batch, int height, int
     }
     /* specular: LTC-transformed quad */
     real e_spec = quad_cosine_integral(qt, &ff);
-    real3 fs = fetch_point(qt, ff, fetch_mode, n_levels, texels, scene.lod_scale, scene.bias_max);
+    real3 fs = fetch_point(qt, fetch_mode, n_levels, texels, scene.lod_scale, scene.bias_max);
     real3 spec_w = scene.intensity * grazing_correction(cos_v, scene.delta_a, scene.delta_b) * e_spec *
                    (ks * e.norm + ((real)1 - ks) * e.fresnel);
     /* diffuse: the clamped cosine itself (M = I) */
     real e_diff = quad_cosine_integral(q, &ff);
-    real3 fd = fetch_point(q, ff, fetch_mode, n_levels, texels, scene.lod_scale, scene.bias_max);
+    real3 fd = fetch_point(q, fetch_mode, n_levels, texels, scene.lod_scale, scene.bias_max);
     real3 diff_w = scene.intensity * e_diff * kd;
     real3 t_spec = pyramid_fetch(pyr, levels, n_levels, fs.x, fs.y, fs.z);
     real3 t_diff = pyramid_fetch(pyr, levels, n_levels, fd.x, fd.y, fd.z);

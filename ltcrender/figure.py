@@ -117,6 +117,26 @@ def pixel_gradient(svbrdf: torch.Tensor, pattern: torch.Tensor, pixel: tuple[int
     return grad
 
 
+def support_box(g: np.ndarray, mass: float = 0.995, pad: float = 0.25, minimum: int = 16) -> tuple[int, int, int, int]:
+    """Rows ``[r0, r1)`` and columns ``[c0, c1)`` holding ``mass`` of ``|g|`` (trimmed equally at both ends),
+    padded by ``pad`` of their size, at least ``minimum`` texels wide; the whole array if ``g`` is 0."""
+    a = np.abs(g)
+    total = a.sum()
+    if not total > 0:
+        return 0, g.shape[0], 0, g.shape[1]
+    box = []
+    for axis in (1, 0):
+        cum = np.cumsum(a.sum(axis)) / total
+        lo = int(np.searchsorted(cum, (1 - mass) / 2))
+        hi = int(np.searchsorted(cum, 1 - (1 - mass) / 2)) + 1
+        n = g.shape[1 - axis]
+        width = max(hi - lo, 1)
+        extra = max(int(np.ceil(pad * width)), (minimum - width + 1) // 2, 0)
+        lo, hi = max(0, lo - extra), min(n, hi + extra)
+        box += [lo, hi]
+    return box[0], box[1], box[2], box[3]
+
+
 def _save_atomically(fig, out: Path) -> None:
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}.png")
     try:
@@ -143,6 +163,8 @@ def make_figure(seed: int, pattern_spec: str, size: int, out: Path, pixel: tuple
 
     if size < 8:
         raise ValueError(f"--size: at least 8, got {size}")
+    if supersample is not None and supersample < 1:
+        raise ValueError(f"--supersample: must be >= 1, got {supersample}")
     if seed < 0:
         raise ValueError(f"--seed: must be >= 0, got {seed}")
     pixel = pixel if pixel is not None else (size // 2, size // 2)
@@ -151,7 +173,7 @@ def make_figure(seed: int, pattern_spec: str, size: int, out: Path, pixel: tuple
     pattern = load_pattern(pattern_spec, pattern_size)
     options = ltc.LTCOptions(fetch=fetch, diffuse_gradient=diffuse_gradient)
     svbrdf = generate(seed, size)[None]
-    ss = supersample or auto_supersample(svbrdf, pattern.shape)
+    ss = auto_supersample(svbrdf, pattern.shape) if supersample is None else supersample
     print(f"material {seed} at {size} x {size}, pattern {pattern_spec} {tuple(pattern.shape)}", flush=True)
     ltc_img = render(svbrdf, pattern, options=options)
     print(f"exact render (supersample {ss}) ...", flush=True)
@@ -177,15 +199,25 @@ def make_figure(seed: int, pattern_spec: str, size: int, out: Path, pixel: tuple
         ax.set_title(title)
     ax = axes[1, 0]
     im = ax.imshow(err, cmap="magma", vmin=0, vmax=max(float(np.percentile(err, 99.5)), 1e-6), interpolation="nearest")
-    ax.set_title("|LTC - exact| luminance / mean exact luminance")
+    ax.set_title("relative error: |LTC - exact| (luminance)\n/ mean exact luminance", fontsize=10)
     fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
     ax = axes[1, 1]
+    r0, r1, c0, c1 = support_box(g)
     lim = float(np.abs(g).max()) or 1.0
-    im = ax.imshow(g, cmap="inferno" if g.min() >= 0 else "RdBu_r", vmin=min(0.0, -lim if g.min() < 0 else 0.0),
-                   vmax=lim, interpolation="nearest")
-    ax.set_title(f"d lum(pixel {i},{j}) / d pattern (sum of R, G, B)")
+    signed = bool(g.min() < 0)
+    im = ax.imshow(g[r0:r1, c0:c1], cmap="RdBu_r" if signed else "inferno", vmin=-lim if signed else 0.0,
+                   vmax=lim, interpolation="nearest", extent=(c0 - 0.5, c1 - 0.5, r1 - 0.5, r0 - 0.5))
+    zoomed = (r1 - r0, c1 - c0) != g.shape
+    ax.set_title(f"d lum(pixel {i},{j}) / d pattern, R+G+B" + ("\n(zoom: the box on the pattern)" if zoomed else ""),
+                 fontsize=10)
+    ax.set_xlabel("pattern column")
+    ax.set_ylabel("pattern row")
     fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04)
-    for ax in axes.flat[:5]:
+    if zoomed:
+        from matplotlib.patches import Rectangle
+
+        axes[0, 0].add_patch(Rectangle((c0 - 0.5, r0 - 0.5), c1 - c0, r1 - r0, fill=False, edgecolor="cyan", lw=1.5))
+    for ax in axes.flat[:4]:
         ax.set_xticks([])
         ax.set_yticks([])
     ax = axes[1, 2]

@@ -17,6 +17,7 @@ from .ltc import FETCHES, LTCOptions, pyramid_layout
 from .tables import TABLE_STRIDE, LTCTable
 
 PYRAMID_TAPS = (0.125, 0.375, 0.375, 0.125)  # kernels/pyramid.h
+FETCH_TIE = 1e-5  # kernels/ltc_render.cl
 
 
 def _down_matrix(size: int, out: int, dtype) -> torch.Tensor:
@@ -106,7 +107,7 @@ def _plane_uv(q: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
     return torch.stack([(c * r1 - b * r2) / det, (a * r2 - b * r1) / det], -1)
 
 
-def _fetch_point(q: torch.Tensor, ff: torch.Tensor, mode: int, n_levels: int, texels: int,
+def _fetch_point(q: torch.Tensor, mode: int, n_levels: int, texels: int,
                  opts: LTCOptions, eps: float) -> torch.Tensor:
     e1, e2 = q[:, 1] - q[:, 0], q[:, 3] - q[:, 0]
     nrm = torch.cross(e1, e2, dim=-1)
@@ -119,9 +120,11 @@ def _fetch_point(q: torch.Tensor, ff: torch.Tensor, mode: int, n_levels: int, te
     if mode == FETCHES["original"]:
         uv = _plane_uv(q, foot).clamp(0, 1)
         return torch.cat([uv, lod[:, None]], -1)
-    den = (np_ * ff).sum(-1)
+    den = np_[:, 2]  # the cosine's average direction, +z, met with the light plane
     ok = (den.abs() > eps) & (signed / torch.where(den == 0, torch.ones_like(den), den) > 0)
-    p_it = torch.where(ok[:, None], ff * (signed / torch.where(ok, den, torch.ones_like(den)))[:, None], foot)
+    z_axis = torch.zeros_like(foot)
+    z_axis[:, 2] = signed / torch.where(ok, den, torch.ones_like(den))
+    p_it = torch.where(ok[:, None], z_axis, foot)
     uv_it = _plane_uv(q, p_it)
     uv5 = uv_it.clamp(0, 1)
     p5 = q[:, 0] + uv5[:, :1] * e1 + uv5[:, 1:] * e2
@@ -130,8 +133,13 @@ def _fetch_point(q: torch.Tensor, ff: torch.Tensor, mode: int, n_levels: int, te
         d2 = (p * p).sum(-1)
         return p[:, 2].clamp_min(0) * (np_ * p).sum(-1).abs() / (d2 * d2)
 
-    weights = torch.stack([weight(p5)] + [weight(q[:, k]) for k in range(4)], -1)
-    choice = torch.argmax(weights, dim=-1)  # ties: p5 first, then the corners in order
+    best = weight(p5)
+    choice = torch.zeros(len(q), dtype=torch.long)
+    for k in range(4):  # a corner wins only by more than FETCH_TIE (kernels/ltc_render.cl)
+        w = weight(q[:, k])
+        better = w > best * (1 + FETCH_TIE)
+        best = torch.where(better, w, best)
+        choice = torch.where(better, torch.full_like(choice, k + 1), choice)
     corner_uv = torch.tensor([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=q.dtype)
     uv = torch.where((choice == 0)[:, None], uv5, corner_uv[(choice - 1).clamp_min(0)])
     dist = (uv_it - uv5).norm(dim=-1)
@@ -199,12 +207,12 @@ def render_torch(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetu
     diffuse_levels = levels if opts.diffuse_gradient else [lv.detach() for lv in levels]
     ff_s = _clipped_integral(qt, eps)
     e_spec = ff_s[:, 2].clamp_min(0)
-    fs = _fetch_point(qt, ff_s, mode, len(layout), texels, opts, eps)
+    fs = _fetch_point(qt, mode, len(layout), texels, opts, eps)
     delta = 1 / (1 + torch.exp(-2 * (opts.delta_a * cos_v + opts.delta_b)))
     spec_w = setup.intensity * (delta * e_spec)[:, None] * (ks * e[:, 4:5] + (1 - ks) * e[:, 5:6])
     ff_d = _clipped_integral(q, eps)
     e_diff = ff_d[:, 2].clamp_min(0)
-    fd = _fetch_point(q, ff_d, mode, len(layout), texels, opts, eps)
+    fd = _fetch_point(q, mode, len(layout), texels, opts, eps)
     diff_w = setup.intensity * e_diff[:, None] * kd
     color = spec_w * _trilinear(levels, fs) + diff_w * _trilinear(diffuse_levels, fd)
     color = torch.where((cos_v > 0)[:, None], color, torch.zeros_like(color))
