@@ -31,6 +31,7 @@ import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -53,13 +54,15 @@ CACHE_VERSION = "exact-v1"
 def write_section(path: Path, name: str, body: str) -> None:
     """Replace (or append) the ``<!-- name:begin -->`` ... ``<!-- name:end -->`` section of
     ``path``, keeping everything else; read-modify-write right before an atomic replace, under a
-    lock file shared with the other benchmark scripts."""
+    lock (a file in the temporary folder) shared with the other benchmark scripts."""
     import fcntl
 
     begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
     block = f"{begin}\n{body.rstrip()}\n{end}"
     path = Path(path)
-    lock = path.with_name(f".{path.name}.lock")
+    # The lock file lives outside the repository (no stray file in the work tree).
+    digest = hashlib.sha1(str(path.resolve()).encode()).hexdigest()[:12]
+    lock = Path(tempfile.gettempdir()) / f"benchmarks-md-{digest}.lock"
     with open(lock, "a") as lf:
         fcntl.flock(lf, fcntl.LOCK_EX)
         text = path.read_text() if path.exists() else "# Benchmarks\n"

@@ -18,8 +18,10 @@ Two runs:
 
 Either run fails on any oclgrind report (log file), and the results must equal the PoCL ones.
 ``PYOPENCL_NO_CACHE=1``: pyopencl's binary cache would reuse optimised binaries (ignoring
-``--build-options``), and its cache lookups query device properties oclgrind does not know
-(``clGetDeviceInfo`` errors under ``--check-api``, not a kernel problem).
+``--build-options``). oclgrind's API and fatal errors go to stderr whatever ``--log`` says, so
+both are read. One API report is left out: ``clGetDeviceInfo`` / ``CL_INVALID_VALUE``, made by
+pyopencl itself whenever it creates a ``cl.Kernel`` (a device property oclgrind's OpenCL 1.2
+device does not know; not a problem of the code under test).
 
 A work-around inside the script, for an oclgrind limitation rather than a project problem: a
 host write (``enqueue_copy``) that fills only the start of a buffer makes oclgrind's shadow
@@ -27,8 +29,11 @@ memory for that buffer as long as the write, so values a kernel later stores bey
 reported uninitialised (``build_pyramid`` copies level 0 into a buffer holding every level).
 The script routes such partial host writes through a copy kernel (a full-size temporary buffer,
 copied on the device), after which oclgrind tracks the whole buffer: bytes never written stay
-uninitialised and are reported, bytes written by any kernel are clean. ``test_checker_*`` shows
-both that the plain sequence is misreported and that real errors are still caught.
+uninitialised and are reported, bytes written by any kernel are clean. The script also keeps
+every buffer alive (a wrapper around ``runtime.empty_device`` / ``runtime.to_device``): oclgrind
+hands a released buffer's shadow memory, stale, to the next buffer given the same id. ``test_checker_*`` shows
+both that the plain sequence is misreported and that real errors are still caught (an
+out-of-bounds write, an uninitialised read, an API error).
 """
 
 from __future__ import annotations
@@ -61,6 +66,15 @@ SHIM = textwrap.dedent(
 
     _enqueue_copy = cl.enqueue_copy
     _copy_kernels = {}
+    _kept = []
+
+
+    def keep(buffer):
+        """Never release a buffer: oclgrind keeps the shadow memory of a released buffer and hands
+        it, stale (its size, its initialised bytes), to the next buffer given the same id."""
+        _kept.append(buffer)
+        return buffer
+
 
     def _partial_host_write(queue, dest, src):
         """Host -> device copy of the first src.nbytes bytes of dest, done on the device."""
@@ -70,7 +84,7 @@ SHIM = textwrap.dedent(
                                    { int g = get_global_id(0); if (g < n) d[g] = s[g]; }""").build()
             _copy_kernels[ctx] = cl.Kernel(prg, "copy_bytes")
         host = np.ascontiguousarray(src)
-        tmp = cl.Buffer(ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=host)
+        tmp = keep(cl.Buffer(ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR, hostbuf=host))
         _copy_kernels[ctx](queue, (host.nbytes,), None, tmp, dest, np.int32(host.nbytes))
         queue.finish()
 
@@ -81,10 +95,18 @@ SHIM = textwrap.dedent(
         return _enqueue_copy(queue, dest, src, **kwargs)
 
     cl.enqueue_copy = enqueue_copy
+    try:
+        from ltcrender import runtime as _runtime
+    except ImportError:  # the checker probes run without the project
+        pass
+    else:
+        _empty_device, _to_device = _runtime.empty_device, _runtime.to_device
+        _runtime.empty_device = lambda *a, **k: keep(_empty_device(*a, **k))
+        _runtime.to_device = lambda *a, **k: keep(_to_device(*a, **k))
     '''
 )
 
-SCRIPT = SHIM + textwrap.dedent(
+BODY = textwrap.dedent(
     '''
     import json
     import math
@@ -138,6 +160,8 @@ SCRIPT = SHIM + textwrap.dedent(
     '''
 )
 
+SCRIPT = SHIM + BODY
+
 # For the checker self-tests: an out-of-bounds write, an uninitialised read, and the partial
 # host write followed by a kernel store (misreported without the shim).
 PROBE = textwrap.dedent(
@@ -160,6 +184,11 @@ PROBE = textwrap.dedent(
     y = cl.Buffer(ctx, cl.mem_flags.READ_WRITE, 15 * 4)
     if mode == "oob":
         cl.Kernel(prg, "oob")(queue, (15,), None, x)
+    elif mode == "api":  # a global size that is not a multiple of the work-group size
+        try:
+            cl.Kernel(prg, "oob")(queue, (3,), (2,), x)
+        except cl.Error:
+            pass
     elif mode in ("plain", "partial"):  # 12 floats from the host, 3 from a kernel: all initialised
         cl.enqueue_copy(queue, x, np.ones(12, np.float32))
         cl.Kernel(prg, "fill_tail")(queue, (3,), None, x)
@@ -174,20 +203,38 @@ PROBE = textwrap.dedent(
 )
 
 
-def run_oclgrind(tmp_path: Path, flags: list[str], script: str, *args: str) -> tuple[subprocess.CompletedProcess, str]:
-    """Run ``script`` with this Python under oclgrind; returns the process and oclgrind's log."""
+def run_oclgrind(tmp_path: Path, flags: list[str] | None, script: str,
+                 *args: str) -> tuple[subprocess.CompletedProcess, str]:
+    """Run ``script`` with this Python under oclgrind (``flags=None``: without it, on the default
+    device), importing the project from this source tree; returns the process and oclgrind's log."""
     tag = f"{len(list(tmp_path.iterdir()))}"
     path, log = tmp_path / f"script{tag}.py", tmp_path / f"oclgrind{tag}.log"
     path.write_text(script)
-    env = dict(os.environ, LTCRENDER_DEVICE="Oclgrind", PYOPENCL_NO_CACHE="1")
-    proc = subprocess.run(["oclgrind", "--log", str(log), *flags, sys.executable, str(path), *args],
-                          capture_output=True, text=True, timeout=TIMEOUT_S, env=env, cwd=ROOT)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    if flags is None:
+        env.pop("LTCRENDER_DEVICE", None)
+        command = [sys.executable, str(path), *args]
+    else:
+        env.update(LTCRENDER_DEVICE="Oclgrind", PYOPENCL_NO_CACHE="1")
+        command = ["oclgrind", "--log", str(log), *flags, sys.executable, str(path), *args]
+    proc = subprocess.run(command, capture_output=True, text=True, timeout=TIMEOUT_S, env=env, cwd=ROOT)
     return proc, log.read_text() if log.exists() else ""
 
 
-def reports(log: str) -> list[str]:
-    """oclgrind's messages: blank-line separated blocks of its log."""
-    return [b.strip() for b in log.split("\n\n") if b.strip()]
+OCLGRIND_HEADERS = ("Oclgrind - OpenCL runtime error detected", "OCLGRIND FATAL ERROR")
+# pyopencl's cl.Kernel(program, name) queries a device property oclgrind's OpenCL 1.2 device does
+# not know (test_checker_reports_api_errors: it comes with any cl.Kernel, no project code needed):
+# the one API report that is not a problem of the code under test.
+PYOPENCL_PROBE = ("Function: clGetDeviceInfo", "Error:    CL_INVALID_VALUE", "For argument 'param_name'")
+
+
+def reports(log: str, stderr: str = "") -> list[str]:
+    """oclgrind's messages: every blank-line separated block of its log (kernel diagnostics), and
+    the blocks of stderr that start with one of its headers (API and fatal errors bypass
+    ``--log``), less pyopencl's device-property probe."""
+    blocks = [b.strip() for b in log.split("\n\n") if b.strip()]
+    blocks += [b.strip() for b in stderr.split("\n\n") if b.strip().startswith(OCLGRIND_HEADERS)]
+    return [b for b in blocks if not all(line in b for line in PYOPENCL_PROBE)]
 
 
 def result_of(proc: subprocess.CompletedProcess) -> dict:
@@ -196,14 +243,18 @@ def result_of(proc: subprocess.CompletedProcess) -> dict:
     return json.loads(lines[-1][len("RESULT "):])
 
 
-@pytest.fixture(scope="module")
-def pocl_reference() -> dict:
-    """The same script's results on this process's (PoCL) device."""
-    namespace: dict = {"__name__": "reference"}
-    exec(compile(SCRIPT.replace(SHIM, ""), "ltc_oclgrind_script", "exec"), namespace)
-    out = namespace["run"]()
-    assert "Oclgrind" not in out["device"]
-    return out
+_REFERENCE: dict = {}
+
+
+def pocl_reference(tmp_path: Path) -> dict:
+    """The same script's results on the default (PoCL) device, without the shim (in a
+    subprocess: a kernel that corrupts memory fails the test instead of crashing pytest)."""
+    if not _REFERENCE:
+        proc, _ = run_oclgrind(tmp_path, None, BODY)
+        assert proc.returncode == 0, f"the PoCL reference run failed (rc {proc.returncode}):\n{proc.stderr[-4000:]}"
+        _REFERENCE.update(result_of(proc))
+        assert "Oclgrind" not in _REFERENCE["device"]
+    return _REFERENCE
 
 
 def check_against_reference(result: dict, reference: dict) -> None:
@@ -223,17 +274,26 @@ def check_against_reference(result: dict, reference: dict) -> None:
 
 
 @pytest.mark.parametrize("flags", [MEMCHECK_FLAGS, UNINIT_FLAGS], ids=["memcheck-api-races", "uninitialized"])
-def test_ltc_kernels_clean_under_oclgrind(tmp_path, flags, pocl_reference):
+def test_ltc_kernels_clean_under_oclgrind(tmp_path, flags):
     proc, log = run_oclgrind(tmp_path, flags, SCRIPT)
-    found = reports(log)
+    found = reports(log, proc.stderr)
     assert not found, "oclgrind reported:\n\n" + "\n\n".join(found[:20])
     assert proc.returncode == 0, proc.stderr[-4000:]
-    check_against_reference(result_of(proc), pocl_reference)
+    check_against_reference(result_of(proc), pocl_reference(tmp_path))
 
 
 def test_checker_reports_invalid_write(tmp_path):
     proc, log = run_oclgrind(tmp_path, MEMCHECK_FLAGS, PROBE, "oob")
     assert "Invalid write" in log, log[-3000:] + proc.stderr[-2000:]
+
+
+def test_checker_reports_api_errors(tmp_path):
+    proc, log = run_oclgrind(tmp_path, MEMCHECK_FLAGS, PROBE, "api")
+    assert "DONE" in proc.stdout, proc.stderr[-3000:]
+    found = reports(log, proc.stderr)
+    assert len(found) == 1 and "clEnqueueNDRangeKernel" in found[0], proc.stderr[-3000:]
+    # the one report left out: pyopencl's probe, made by any cl.Kernel(...)
+    assert proc.stderr.count("Function: clGetDeviceInfo") >= 1
 
 
 def test_checker_uninitialized_with_partial_host_writes(tmp_path):
@@ -247,7 +307,7 @@ def test_checker_uninitialized_with_partial_host_writes(tmp_path):
         pytest.fail("oclgrind no longer misreports partial host writes: the shim in this file can go")
     # with the shim: the correct sequence is clean, a real gap is still reported
     proc, log = run_oclgrind(tmp_path, UNINIT_FLAGS, PROBE, "partial", str(shim))
-    assert "DONE" in proc.stdout and not reports(log), log[-3000:]
+    assert "DONE" in proc.stdout and not reports(log, proc.stderr), log[-3000:]
     proc, log = run_oclgrind(tmp_path, UNINIT_FLAGS, PROBE, "gap", str(shim))
     found = [r for r in reports(log) if "Uninitialized" in r]
     assert len(found) == 1 and "read_all" in found[0], log[-3000:]

@@ -1,0 +1,94 @@
+"""Figures of a trained model on the held-out procedural set (the training issue's metrics).
+
+Inputs are rendered by the *exact* renderer (not the online one the model was trained with) under
+the model's own pattern and setup, at the model's resolution; per-map RMSE on encoded maps
+(normal n*0.5+0.5, albedos sRGB, roughness linear) and their average; re-render RMSE under three
+novel point lights (sRGB-encoded, clamped). Writes the section <!-- model:begin --> ... <!-- model:end -->
+of BENCHMARKS.md.
+
+    python benchmarks/bench_model.py [--model PATH] [--count 24] [--cache /tmp/bench_cache]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from ltcrender.exact import render_point_light  # noqa: E402
+from ltcrender.render import render  # noqa: E402
+from reconstruct import load_model, procedural  # noqa: E402
+from reconstruct.metrics import image_rmse, map_rmse  # noqa: E402
+
+# Novel point lights for re-rendering (world positions, unit radiant intensity scaled below).
+RELIGHT_POSITIONS = ((0.0, 0.0, 1.0), (-0.6, 0.4, 0.8), (0.5, -0.5, 0.6))
+RELIGHT_INTENSITY = 0.6
+
+
+def update_section(name: str, text: str) -> None:
+    path = ROOT / "BENCHMARKS.md"
+    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
+    old = path.read_text() if path.exists() else "# Benchmarks\n"
+    block = f"{begin}\n{text.rstrip()}\n{end}"
+    if begin in old and end in old:
+        new = old[: old.index(begin)] + block + old[old.index(end) + len(end):]
+    else:
+        new = old.rstrip() + "\n\n" + block + "\n"
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(new)
+    os.replace(tmp, path)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--model", default=None, help="model file (default: the shipped one)")
+    p.add_argument("--count", type=int, default=24)
+    p.add_argument("--cache", default="/tmp/bench_cache")
+    args = p.parse_args()
+    model = load_model(args.model)
+    size = int(model.info.get("size", 128))
+    seeds = procedural.test_seeds(args.count)
+    maps = procedural.generate_batch(seeds, size)
+    key = hashlib.sha1(model.pattern.numpy().tobytes() + repr((seeds, size, model.setup.to_dict())).encode())
+    cache = Path(args.cache) / f"exact_inputs_{key.hexdigest()[:16]}.pt"
+    start = time.perf_counter()
+    if cache.exists():
+        exact = torch.load(cache, weights_only=True)
+    else:
+        exact = torch.cat([render(maps[i:i + 1], model.pattern, model.setup, method="exact") for i in range(len(maps))])
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        torch.save(exact, cache)
+    exact_seconds = time.perf_counter() - start
+    online = render(maps, model.pattern, model.setup)
+    pred_exact = torch.cat([model.predict(exact[i:i + 8]) for i in range(0, len(exact), 8)])
+    pred_online = torch.cat([model.predict(online[i:i + 8]) for i in range(0, len(online), 8)])
+    rows = []
+    for name, pred in (("exact-rendered inputs", pred_exact), ("online (LTC) inputs", pred_online)):
+        m = map_rmse(pred, maps)
+        relit = [image_rmse(render_point_light(pred, pos, RELIGHT_INTENSITY, model.setup),
+                            render_point_light(maps, pos, RELIGHT_INTENSITY, model.setup)) for pos in RELIGHT_POSITIONS]
+        rows.append((name, m, sum(relit) / len(relit)))
+    lines = [f"Command: `python benchmarks/bench_model.py{' --model ' + args.model if args.model else ''} "
+             f"--count {args.count}`; model: {model.info}; {len(seeds)} held-out procedural materials "
+             f"(seeds {seeds[0]}..{seeds[-1]}) at {size} x {size}; exact inputs took {exact_seconds:.0f} s "
+             f"(cached: {cache.exists()}).", "",
+             "| inputs | normal | diffuse | roughness | specular | average | re-render (3 point lights) |",
+             "|---|---|---|---|---|---|---|"]
+    for name, m, relit in rows:
+        lines.append(f"| {name} | {m['normal']:.4f} | {m['diffuse']:.4f} | {m['roughness']:.4f} | "
+                     f"{m['specular']:.4f} | {m['average']:.4f} | {relit:.4f} |")
+    text = "## Trained model on the held-out set\n\n" + "\n".join(lines)
+    print(text)
+    update_section("model", text)
+
+
+if __name__ == "__main__":
+    main()

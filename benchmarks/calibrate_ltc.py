@@ -1,0 +1,206 @@
+#!/usr/bin/env python
+"""Fit the online renderer's constants (``ltcrender.ltc``) against the exact renderer.
+
+Stage 1, Eq. 6's ``(a, b)`` (``DELTA_A``, ``DELTA_B``): a grid search under the constant
+pattern on specular-only materials (diffuse albedo set to 0, so the grazing-angle weight is the
+only thing that differs between grid points), minimising the mean over materials of the
+per-material relative RMSE (``RMSE / mean of exact``).
+
+Stage 2, ``LOD_SCALE`` and ``BIAS_MAX`` (Eq. 5's ``b_max``): a grid search with the best
+``(a, b)`` on the full materials under the step-edge and smooth patterns, minimising the mean of
+the two patterns' mean relative RMSE (paper fetch). The best ``LOD_SCALE`` for the original
+fetch alone is reported too (``BIAS_MAX`` does not act there), and the blocky-noise pattern,
+not used by the fit, is a held-out check of the defaults against the best values.
+
+The materials are training-range procedural materials (``procedural.train_seed(i)``), not the
+test seeds the render benchmark reports on, so that benchmark stays an independent check. Exact
+renders are cached (``--cache``, shared with ``bench_render.py``). The constants in
+``ltcrender/ltc.py`` are not changed: the best values are printed and written to the
+``calibrate`` section of BENCHMARKS.md.
+
+Example::
+
+    python benchmarks/calibrate_ltc.py --materials 10 --size 64
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_render import (  # noqa: E402
+    DEFAULT_BENCHMARKS,
+    DEFAULT_CACHE,
+    exact_set,
+    load_line,
+    machine_lines,
+    relative_rmse,
+    write_section,
+)
+
+SECTION = "calibrate"
+DELTA_A_GRID = (0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 32.0)
+DELTA_B_GRID = (-2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0)
+LOD_SCALE_GRID = (0.25, 0.35, 0.5, 0.6, 0.7, 0.85, 1.0, 1.2, 1.5, 2.0)
+BIAS_MAX_GRID = (0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.5, 5.0)
+
+
+def mean_error(maps, pattern, exact: np.ndarray, options) -> float:
+    import ltcrender
+
+    image = ltcrender.render(maps, pattern, options=options).numpy()
+    return float(np.mean([relative_rmse(image[k], exact[k]) for k in range(len(maps))]))
+
+
+def grid_table(report, rows, cols, values: np.ndarray, row_name: str, col_name: str, marks: dict) -> None:
+    """A markdown table of ``values`` (fractions, printed in %), best cell in bold, marked cells starred."""
+    best = np.unravel_index(np.argmin(values), values.shape)
+    report(f"| {row_name} \\ {col_name} | " + " | ".join(f"{c:g}" for c in cols) + " |")
+    report("|---|" + "---|" * len(cols))
+    for i, r in enumerate(rows):
+        cells = []
+        for j in range(len(cols)):
+            text = f"{100 * values[i, j]:.2f}" + marks.get((i, j), "")
+            cells.append(f"**{text}**" if (i, j) == best else text)
+        report(f"| {r:g} | " + " | ".join(cells) + " |")
+
+
+def main(argv: list[str] | None = None) -> int:
+    from ltcrender import ltc
+    from ltcrender.figure import bench_pattern
+    from reconstruct import procedural
+
+    argv = sys.argv[1:] if argv is None else argv
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     epilog="example: python benchmarks/calibrate_ltc.py --materials 10 --size 64")
+    parser.add_argument("--materials", type=int, default=10, help="number of materials (default 10)")
+    parser.add_argument("--first-seed", type=int, default=0, help="first training index (default 0)")
+    parser.add_argument("--size", type=int, default=64, help="map size (default 64)")
+    parser.add_argument("--pattern-size", type=int, default=256, help="pattern size (default 256)")
+    parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE,
+                        help=f"exact-render cache (default {DEFAULT_CACHE})")
+    parser.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md alone")
+    parser.add_argument("--benchmarks", type=Path, default=DEFAULT_BENCHMARKS)
+    args = parser.parse_args(argv)
+
+    lines: list[str] = []
+
+    def report(line: str = "") -> None:
+        print(line, flush=True)
+        lines.append(line)
+
+    t0 = time.perf_counter()
+    seeds = [procedural.train_seed(args.first_seed + i) for i in range(args.materials)]
+    maps = procedural.generate_batch(seeds, args.size)
+    spec_only = maps.clone()
+    spec_only[:, 3:6] = 0
+    defaults = {"delta_a": ltc.DELTA_A, "delta_b": ltc.DELTA_B, "lod_scale": ltc.LOD_SCALE, "bias_max": ltc.BIAS_MAX}
+    report("## LTC constants fitted to the exact renderer (`benchmarks/calibrate_ltc.py`)")
+    report("")
+    for line in machine_lines(["benchmarks/calibrate_ltc.py"] + argv):
+        report(line)
+    report(f"- materials: `procedural.train_seed({args.first_seed} .. {args.first_seed + args.materials - 1})` at "
+           f"{args.size} x {args.size} (training range, disjoint from the benchmark's test seeds), default "
+           f"`CaptureSetup()`, {args.pattern_size} x {args.pattern_size} patterns of `ltcrender.figure.bench_pattern`; "
+           f"error = mean over materials of RMSE / mean(exact)")
+    report("- current defaults: " + ", ".join(f"{k.upper()}={v:g}" for k, v in defaults.items()))
+    report("")
+
+    patterns = {name: bench_pattern(name, args.pattern_size) for name in ("constant", "step", "smooth", "noise")}
+    print("exact renders (cached in", args.cache, ")", flush=True)
+    exact_spec, _ = exact_set(spec_only, patterns["constant"], args.cache, "specular-only constant")
+    exact = {}
+    for name in ("step", "smooth", "noise"):
+        exact[name], metas = exact_set(maps, patterns[name], args.cache, name)
+    report(f"- exact: automatic supersampling per material (SS = {', '.join(str(m['supersample']) for m in metas)}); "
+           f"exact renders ready after {time.perf_counter() - t0:.0f} s")
+    report("")
+
+    # Stage 1: Eq. 6's (a, b).
+    base = ltc.LTCOptions()
+    err1 = np.array([[mean_error(spec_only, patterns["constant"], exact_spec,
+                                 ltc.LTCOptions(delta_a=a, delta_b=b, lod_scale=base.lod_scale, bias_max=base.bias_max))
+                      for b in DELTA_B_GRID] for a in DELTA_A_GRID])
+    ia, ib = np.unravel_index(np.argmin(err1), err1.shape)
+    best_a, best_b = DELTA_A_GRID[ia], DELTA_B_GRID[ib]
+    marks = {}
+    if defaults["delta_a"] in DELTA_A_GRID and defaults["delta_b"] in DELTA_B_GRID:
+        marks[DELTA_A_GRID.index(defaults["delta_a"]), DELTA_B_GRID.index(defaults["delta_b"])] = " (d)"
+    report("### Stage 1: Eq. 6's (a, b), constant pattern, specular-only materials (relative RMSE, %)")
+    report("")
+    report("Delta(theta) = sigmoid(2 (a cos theta_v + b)); (d) marks the current default, bold the best.")
+    report("")
+    grid_table(report, DELTA_A_GRID, DELTA_B_GRID, err1, "a", "b", marks)
+    d_default = mean_error(spec_only, patterns["constant"], exact_spec, base)
+    no_delta = mean_error(spec_only, patterns["constant"], exact_spec, ltc.LTCOptions(delta_a=1e3, delta_b=0.0))
+    report("")
+    report(f"Best: a = {best_a:g}, b = {best_b:g}: {100 * err1[ia, ib]:.2f} % (defaults: {100 * d_default:.2f} %; "
+           f"no correction, Delta = 1: {100 * no_delta:.2f} %).")
+    report("")
+
+    # Stage 2: LOD_SCALE and BIAS_MAX on the step and smooth patterns, paper fetch.
+    def objective(fetch: str, lod_scale: float, bias_max: float, names=("step", "smooth")) -> dict:
+        opts = ltc.LTCOptions(fetch=fetch, delta_a=best_a, delta_b=best_b, lod_scale=lod_scale, bias_max=bias_max)
+        return {n: mean_error(maps, patterns[n], exact[n], opts) for n in names}
+
+    per = [[objective("paper", s, bm) for bm in BIAS_MAX_GRID] for s in LOD_SCALE_GRID]
+    err2 = np.array([[(c["step"] + c["smooth"]) / 2 for c in row] for row in per])
+    i2, j2 = np.unravel_index(np.argmin(err2), err2.shape)
+    best_s, best_bm = LOD_SCALE_GRID[i2], BIAS_MAX_GRID[j2]
+    marks = {}
+    if defaults["lod_scale"] in LOD_SCALE_GRID and defaults["bias_max"] in BIAS_MAX_GRID:
+        marks[LOD_SCALE_GRID.index(defaults["lod_scale"]), BIAS_MAX_GRID.index(defaults["bias_max"])] = " (d)"
+    report(f"### Stage 2: LOD_SCALE and BIAS_MAX, paper fetch, a = {best_a:g}, b = {best_b:g}, full materials")
+    report("")
+    report("Mean of the step-edge and smooth patterns' mean relative RMSE (%); (d) the current default, bold the best.")
+    report("")
+    grid_table(report, LOD_SCALE_GRID, BIAS_MAX_GRID, err2, "lod_scale", "bias_max", marks)
+    report("")
+    b = per[i2][j2]
+    report(f"Best: LOD_SCALE = {best_s:g}, BIAS_MAX = {best_bm:g}: {100 * err2[i2, j2]:.2f} % "
+           f"(step {100 * b['step']:.2f} %, smooth {100 * b['smooth']:.2f} %).")
+    report("")
+    orig = [objective("original", s, base.bias_max) for s in LOD_SCALE_GRID]
+    orig_err = [(c["step"] + c["smooth"]) / 2 for c in orig]
+    k = int(np.argmin(orig_err))
+    report("Original (TPR-LTC) fetch, same objective, over LOD_SCALE alone: "
+           + ", ".join(f"{s:g}: {100 * e:.2f}" for s, e in zip(LOD_SCALE_GRID, orig_err, strict=True))
+           + f" (%); best LOD_SCALE = {LOD_SCALE_GRID[k]:g}: {100 * orig_err[k]:.2f} %.")
+    report("")
+
+    # Summary and the held-out noise pattern.
+    report("### Summary (relative RMSE, mean over materials, %)")
+    report("")
+    report("| constants | step | smooth | noise (held out) | specular-only constant |")
+    report("|---|---|---|---|---|")
+    rows = [("current defaults (paper fetch)", ltc.LTCOptions()),
+            ("best (paper fetch)", ltc.LTCOptions(delta_a=best_a, delta_b=best_b, lod_scale=best_s, bias_max=best_bm)),
+            ("original fetch, defaults", ltc.LTCOptions(fetch="original")),
+            ("original fetch, its best LOD_SCALE", ltc.LTCOptions(fetch="original", delta_a=best_a, delta_b=best_b,
+                                                                  lod_scale=LOD_SCALE_GRID[k]))]
+    for label, opts in rows:
+        e = {n: mean_error(maps, patterns[n], exact[n], opts) for n in ("step", "smooth", "noise")}
+        c = mean_error(spec_only, patterns["constant"], exact_spec, opts)
+        report(f"| {label} | {100 * e['step']:.2f} | {100 * e['smooth']:.2f} | {100 * e['noise']:.2f} "
+               f"| {100 * c:.2f} |")
+    report("")
+    report(f"**Best values: DELTA_A = {best_a:g}, DELTA_B = {best_b:g}, LOD_SCALE = {best_s:g}, "
+           f"BIAS_MAX = {best_bm:g}** (not applied to `ltcrender/ltc.py` by this script).")
+    report("")
+    report(load_line("at the end"))
+    report(f"- wall time {time.perf_counter() - t0:.0f} s")
+    if args.no_write:
+        print(f"(not writing {args.benchmarks}: --no-write)")
+    else:
+        write_section(args.benchmarks, SECTION, "\n".join(lines))
+        print(f"wrote the '{SECTION}' section of {args.benchmarks}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
