@@ -65,5 +65,7 @@ inline T FN(spec_pdf)(T alpha, T cos_v, T cos_l, T v_dot_l)
     T cv = fmax(cos_v, COS_MIN);
     T value = FN(ggx_G1)(alpha, cv) *
               FN(ggx_D)(alpha, FN(half_vector_cos)(cos_v, cos_l, v_dot_l)) / ((real)4 * cv);
-    return (cos_l > (real)0 && cos_v > (real)0) ? value : (T)0;
+    /* below the horizon too: the sampler does produce such directions (where f = 0), and MIS
+     * estimates need its true density there */
+    return (cos_v > (real)0 && FN(half_vector_cos)(cos_v, cos_l, v_dot_l) > (real)0) ? value : (T)0;
 }

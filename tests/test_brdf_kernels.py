@@ -45,11 +45,12 @@ def np_smith_G1(alpha, c):
 
 
 def np_vndf_pdf(v, l, alpha):
-    """Density of l = reflect(v, h), h ~ visible normals: G1(v) D(h) / (4 n.v); 0 below the horizon."""
+    """Density of l = reflect(v, h), h ~ visible normals: G1(v) D(h) / (4 n.v), below the horizon
+    too (the sampler produces such l); 0 where h would face away from the normal."""
     h = v + l
     h = h / np.linalg.norm(h, axis=-1, keepdims=True)
     pdf = np_smith_G1(alpha, v[..., 2]) * np_D(alpha, h[..., 2]) / (4 * v[..., 2])
-    return np.where((l[..., 2] > 0) & (v[..., 2] > 0), pdf, 0.0)
+    return np.where((h[..., 2] > 0) & (v[..., 2] > 0), pdf, 0.0)
 
 
 def np_brdf_cos(n, v, l, kd, ks, alpha, masking):
@@ -134,7 +135,8 @@ def test_spec_local_and_pdf_match_numpy(masking):
     np.testing.assert_allclose(spec, validation.ggx_spec_cos(v, l, alpha, masking), rtol=1e-9, atol=1e-300)
     # the sampling density always uses Smith's G1, whatever the masking term
     np.testing.assert_allclose(pdf, np_vndf_pdf(v, l, alpha), rtol=1e-9, atol=1e-300)
-    assert (spec[l[:, 2] < 0] == 0).all() and (pdf[l[:, 2] < 0] == 0).all()
+    below = (l[:, 2] < 0) & ((v + l)[:, 2] > 0)
+    assert below.any() and (spec[l[:, 2] < 0] == 0).all() and (pdf[below] > 0).all()
 
 
 @pytest.mark.parametrize("precision", ["double", "float"])

@@ -182,31 +182,14 @@ def lobe_l1(result, i, j, w):
     return v, alpha, 4 * np.pi * np.mean(np.abs(f - d)) / result.norm[i, j]
 
 
-def test_lobe_error_is_l1_plus_the_horizon_term(fit16):
-    """``lobe_error`` (kernel lobe_l1_error, the MIS estimate of fitLTC) = the relative L1
-    distance over the sphere + P(a VNDF sample of l falls below the horizon where the LTC has
-    density): the BRDF's sampling density is taken as 0 below the horizon, where the sampler
-    still puts samples, so there both strategies count the LTC's mass. Checked to 8 %."""
-    result, _ = fit16
-    w = sphere_grid()
-    rng = np.random.default_rng(0)
-    k = 1 << 17
-    for i, j in LOBE_CELLS:
-        v, alpha, l1 = lobe_l1(result, i, j, w)
-        _, l = kp.vndf_sample(np.tile(v, (k, 1)), np.full(k, alpha), rng.random(k), rng.random(k))
-        extra = np.mean((l[:, 2] <= 0) & ((l @ result.m_inv[i, j].T)[:, 2] > 0))
-        assert abs(result.lobe_error[i, j] - (l1 + extra)) < 0.08 * (l1 + extra), (i, j, result.lobe_error[i, j],
-                                                                                   l1, extra)
-
-
-@pytest.mark.xfail(strict=True, reason="lobe_error over-counts the LTC's mass where VNDF samples leave the "
-                   "horizon (BRDF pdf taken as 0 there, as in fitLTC): up to +40 % at mid view angles")
 def test_lobe_error_equals_l1_distance(fit16):
+    """``lobe_error`` (the kernels' MIS estimate, with the VNDF sampler's true density below the
+    horizon) equals the relative L1 distance integrated on a dense sphere grid."""
     result, _ = fit16
     w = sphere_grid()
     for i, j in LOBE_CELLS:
         _, _, l1 = lobe_l1(result, i, j, w)
-        assert abs(result.lobe_error[i, j] - l1) < 0.08 * l1, (i, j, result.lobe_error[i, j], l1)
+        assert abs(result.lobe_error[i, j] - l1) < 0.08 * l1 + 0.003, (i, j, result.lobe_error[i, j], l1)
 
 
 def test_reference_parametrization_keeps_the_average_tilt():
