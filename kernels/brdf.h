@@ -53,6 +53,20 @@ typedef real16 realv;
 #include "brdf_terms.h"
 #undef T
 #undef FN
+
+/* The sum of a vector's lanes. */
+inline real sum_lanes(realv x)
+{
+#if BRDF_VECTOR_WIDTH == 16
+    real8 h8 = x.lo + x.hi;
+    real4 h = h8.lo + h8.hi;
+#elif BRDF_VECTOR_WIDTH == 8
+    real4 h = x.lo + x.hi;
+#else
+    real4 h = x;
+#endif
+    return h.x + h.y + h.z + h.w;
+}
 #endif
 
 /* Specular lobe times cosine (F = 1) and its sampling density for unit local-frame v, l. */

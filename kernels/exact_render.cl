@@ -37,19 +37,6 @@
 #define LANE_INDEX ((realv)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
 #endif
 
-inline real sum_lanes(realv x)
-{
-#if BRDF_VECTOR_WIDTH == 16
-    real8 h8 = x.lo + x.hi;
-    real4 h = h8.lo + h8.hi;
-#elif BRDF_VECTOR_WIDTH == 8
-    real4 h = x.lo + x.hi;
-#else
-    real4 h = x;
-#endif
-    return h.x + h.y + h.z + h.w;
-}
-
 /* Kahan-compensated total += value. */
 inline void kahan_add(real *total, real *comp, real value)
 {

@@ -157,19 +157,6 @@ inline realv error_term(realv f, realv ltc, realv pdf_sum)
     return pdf_sum > (real)0 ? e / fmax(pdf_sum, REAL_EPS) : (realv)(0);
 }
 
-inline real sum_lanes(realv x)
-{
-#if BRDF_VECTOR_WIDTH == 16
-    real8 h8 = x.lo + x.hi;
-    real4 h = h8.lo + h8.hi;
-#elif BRDF_VECTOR_WIDTH == 8
-    real4 h = x.lo + x.hi;
-#else
-    real4 h = x;
-#endif
-    return h.x + h.y + h.z + h.w;
-}
-
 /* Fit error of K candidates, one work-item per (candidate, block of BRDF_VECTOR_WIDTH samples);
  * the host sums the blocks. ltc: [K, LTC_STRIDE]; cand_cell: [K]; out: [K * S * S / width].
  * With FIT_F0 > 0 the objective also matches the lobe with Schlick's F (F0 = FIT_F0) against

@@ -185,22 +185,13 @@ __kernel void ltc_render(__global const real *svbrdf, int batch, int height, int
 inline void scatter_fetch(__global real *dst, __global const int *levels, int n_levels, real u, real v,
                           real lod, real3 w_rgb)
 {
-    int k0, k1;
-    real w1;
-    trilinear_levels(lod, n_levels, &k0, &k1, &w1);
-    for (int s = 0; s < 2; ++s) {
-        Level l = get_level(levels, s ? k1 : k0);
-        real wl = s ? w1 : (real)1 - w1;
-        int index[4];
-        real weight[4];
-        bilinear_taps(l, u, v, index, weight);
-        int plane = l.width * l.height;
-        for (int t = 0; t < 4; ++t) {
-            real w = wl * weight[t];
-            dst[index[t]] += w * w_rgb.x;
-            dst[index[t] + plane] += w * w_rgb.y;
-            dst[index[t] + 2 * plane] += w * w_rgb.z;
-        }
+    int index[8], plane[8];
+    real weight[8];
+    trilinear_taps(levels, n_levels, u, v, lod, index, weight, plane);
+    for (int t = 0; t < 8; ++t) {
+        dst[index[t]] += weight[t] * w_rgb.x;
+        dst[index[t] + plane[t]] += weight[t] * w_rgb.y;
+        dst[index[t] + 2 * plane[t]] += weight[t] * w_rgb.z;
     }
 }
 

@@ -53,26 +53,35 @@ inline void trilinear_levels(real lod, int n_levels, int *k0, int *k1, real *w1)
     *w1 = l - (real)(*k0);
 }
 
-/* Trilinear fetch of the RGB pattern pyramid. */
-inline real3 pyramid_fetch(__global const real *pyr, __global const int *levels, int n_levels,
-                           real u, real v, real lod)
+/* The 8 taps of a trilinear fetch (4 bilinear taps on each of two levels): channel-0 indices,
+ * weights, and each tap's channel stride (its level's plane size). */
+inline void trilinear_taps(__global const int *levels, int n_levels, real u, real v, real lod, int *index,
+                           real *weight, int *plane)
 {
     int k0, k1;
     real w1;
     trilinear_levels(lod, n_levels, &k0, &k1, &w1);
-    real3 out = (real3)(0, 0, 0);
     for (int s = 0; s < 2; ++s) {
         Level l = get_level(levels, s ? k1 : k0);
         real wl = s ? w1 : (real)1 - w1;
-        int index[4];
-        real weight[4];
-        bilinear_taps(l, u, v, index, weight);
-        int plane = l.width * l.height;
-        for (int t = 0; t < 4; ++t) {
-            real w = wl * weight[t];
-            out += w * (real3)(pyr[index[t]], pyr[index[t] + plane], pyr[index[t] + 2 * plane]);
+        bilinear_taps(l, u, v, index + 4 * s, weight + 4 * s);
+        for (int t = 4 * s; t < 4 * s + 4; ++t) {
+            weight[t] *= wl;
+            plane[t] = l.width * l.height;
         }
     }
+}
+
+/* Trilinear fetch of the RGB pattern pyramid. */
+inline real3 pyramid_fetch(__global const real *pyr, __global const int *levels, int n_levels,
+                           real u, real v, real lod)
+{
+    int index[8], plane[8];
+    real weight[8];
+    trilinear_taps(levels, n_levels, u, v, lod, index, weight, plane);
+    real3 out = (real3)(0, 0, 0);
+    for (int t = 0; t < 8; ++t)
+        out += weight[t] * (real3)(pyr[index[t]], pyr[index[t] + plane[t]], pyr[index[t] + 2 * plane[t]]);
     return out;
 }
 
