@@ -1,5 +1,5 @@
 """The LTC fit kernels (kernels/ltc_fit.cl) and the header probes (kernels/probes.cl) under the
-oclgrind simulator: ``pytest -m oclgrind`` (excluded from the default run; 2-3 minutes).
+oclgrind simulator: ``pytest -m oclgrind`` (excluded from the default run; 1-2 minutes).
 
 How it runs here (oclgrind 21.10, Debian package): ``oclgrind [flags] python script.py``
 preloads oclgrind's OpenCL runtime, so the script sees one platform, "Oclgrind" (pyopencl's
@@ -8,9 +8,8 @@ well, so that a run which still saw PoCL fails with a DeviceError instead of che
 The script runs, on tiny inputs (3 cells, padded to a work-group of 64; 8 x 8 samples):
 ``_Kernels``' cosine_samples, brdf_samples, lobe_moments, fit_error (plain and with the
 Schlick term, FIT_F0_PERMILLE > 0) and lobe_l1_error for every masking, in float and double, a
-whole 2 x 2 fit, and every probe kernel on 5 inputs (padded to 64); in the slower
-uninitialised-value run the fit kernels for the height-correlated masking only and the fit for 4
-Nelder-Mead steps.
+whole 2 x 2 fit (with 8 x 8 samples for its moments instead of 64 x 64, which would take
+minutes here), and every probe kernel on 5 inputs (padded to 64).
 
 Two runs, each failing the test on any oclgrind report:
 
@@ -94,10 +93,9 @@ BODY = textwrap.dedent(
         params = np.array([[0.0, -1.0, -1.0, 0.0], [0.3, -0.5, -0.8, 0.1], [0.8, 0.0, -0.2, -0.3],
                            [0.1, -2.0, -1.5, 0.2], [0.5, -0.1, -0.1, 0.0]])
         cells = np.array([0, 1, 2, 1, 2])
-        quick = "--quick" in sys.argv
         for masking in fitting.MASKINGS:
             for f0 in (0.0, 0.04):
-                if (f0 or quick) and masking != "height-correlated":
+                if f0 and masking != "height-correlated":
                     continue
                 opts = fitting.FitOptions(size=2, samples=8, masking=masking, precision=precision, fresnel_f0=f0)
                 k = fitting._Kernels(opts, cell_r, cell_u)
@@ -105,10 +103,7 @@ BODY = textwrap.dedent(
                 out["moments-" + key] = k.moments(4).ravel().tolist()
                 out["error-" + key] = k.error(params, cells).tolist()
                 out["lobe-" + key] = k.lobe_error(params[[0, 1, 2]]).tolist()
-        if quick:  # a few Nelder-Mead steps: the same kernels, many fewer launches
-            import functools
-
-            fitting.nelder_mead = functools.partial(fitting.nelder_mead, max_iterations=4)
+        fitting.MOMENT_SAMPLES = 8  # the fit's moments: 64 x 64 per cell would take minutes here
         result = fitting.fit(fitting.FitOptions(size=2, samples=4, precision=precision))
         out["fit-finite-" + precision] = bool(np.isfinite(result.m_inv).all() and np.isfinite(result.lobe_error).all())
 
@@ -231,9 +226,9 @@ def pocl_reference(tmp_path_factory) -> dict:
 
 def compare(result: dict, reference: dict) -> None:
     assert "Oclgrind" in result["device"], result["device"]
-    assert set(result) <= set(reference) and len(result) > 20
+    assert set(result) == set(reference)
     for key, ref in reference.items():
-        if key == "device" or key not in result:
+        if key == "device":
             continue
         if key.startswith("fit-finite"):
             assert result[key] is True and ref is True, key
@@ -249,15 +244,10 @@ def compare(result: dict, reference: dict) -> None:
 
 @pytest.mark.parametrize("flags", [MEMCHECK_FLAGS, UNINIT_FLAGS], ids=["memcheck-api-races", "uninitialized"])
 def test_fit_kernels_and_probes_clean_under_oclgrind(tmp_path, flags, pocl_reference):
-    # unoptimised code with value tracking is ~5x slower: there the fit kernels run for one masking
-    # (the others differ in masking_G only, covered by the first run) and the fit stops after 4 steps
-    proc, found = run(tmp_path, flags, SHIM + BODY, *(["--quick"] if flags is UNINIT_FLAGS else []))
+    proc, found = run(tmp_path, flags, SHIM + BODY)
     assert not found, "oclgrind reported:\n\n" + "\n\n".join(found[:20])
     assert proc.returncode == 0, proc.stderr[-4000:]
-    result = result_of(proc)
-    if flags is MEMCHECK_FLAGS:
-        assert set(result) == set(pocl_reference)
-    compare(result, pocl_reference)
+    compare(result_of(proc), pocl_reference)
 
 
 def test_checker_reports_invalid_read_in_vector_code(tmp_path):

@@ -87,6 +87,11 @@ def test_lookup_at_grid_corners_is_exact():
             assert norm == table.norm[i, j] and fresnel == table.fresnel[i, j]
 
 
+def bilinear(g, i, j, a, b):
+    g = g.astype(np.float64)
+    return (1 - a) * (1 - b) * g[i, j] + (1 - a) * b * g[i, j + 1] + a * (1 - b) * g[i + 1, j] + a * b * g[i + 1, j + 1]
+
+
 def test_lookup_is_bilinear_in_r_and_u():
     n = 9
     table = random_table(n=n, seed=3)
@@ -97,15 +102,9 @@ def test_lookup_is_bilinear_in_r_and_u():
         fr, fu = r[k] * (n - 1), u[k] * (n - 1)
         i, j = min(int(fr), n - 2), min(int(fu), n - 2)
         a, b = fr - i, fu - j
-        for name, got in (("norm", norm[k]), ("fresnel", fresnel[k])):
-            g = getattr(table, name).astype(np.float64)
-            expected = (1 - a) * (1 - b) * g[i, j] + (1 - a) * b * g[i, j + 1] + a * (1 - b) * g[i + 1, j] + a * b * g[
-                i + 1, j + 1]
-            assert abs(got - expected) < 1e-12, (name, k)
-        mm = table.m_inv.astype(np.float64)
-        expected_m = (1 - a) * (1 - b) * mm[i, j] + (1 - a) * b * mm[i, j + 1] + a * (1 - b) * mm[i + 1, j] + a * b * mm[
-            i + 1, j + 1]
-        np.testing.assert_allclose(m[k], expected_m, atol=1e-12)
+        assert abs(norm[k] - bilinear(table.norm, i, j, a, b)) < 1e-12, k
+        assert abs(fresnel[k] - bilinear(table.fresnel, i, j, a, b)) < 1e-12, k
+        np.testing.assert_allclose(m[k], bilinear(table.m_inv, i, j, a, b), atol=1e-12)
 
 
 def test_lookup_reproduces_bilinear_data():
