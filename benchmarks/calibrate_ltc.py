@@ -45,9 +45,9 @@ from bench_render import (  # noqa: E402
 
 SECTION = "calibrate"
 DELTA_A_GRID = (0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 32.0)
-DELTA_B_GRID = (-2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0)
-LOD_SCALE_GRID = (0.25, 0.35, 0.5, 0.6, 0.7, 0.85, 1.0, 1.2, 1.5, 2.0)
-BIAS_MAX_GRID = (0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.5, 5.0)
+DELTA_B_GRID = (-4.0, -3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0)
+LOD_SCALE_GRID = (0.25, 0.35, 0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0, 1.2, 1.5, 2.0)
+BIAS_MAX_GRID = (0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.5, 5.0, 20.0, 1e6)
 
 
 def mean_error(maps, pattern, exact: np.ndarray, options) -> float:
@@ -55,6 +55,12 @@ def mean_error(maps, pattern, exact: np.ndarray, options) -> float:
 
     image = ltcrender.render(maps, pattern, options=options).numpy()
     return float(np.mean([relative_rmse(image[k], exact[k]) for k in range(len(maps))]))
+
+
+def flatness(values: np.ndarray, within: float = 5e-4) -> str:
+    """How many grid cells are within ``within`` (absolute, 0.05 percentage points) of the best."""
+    n = int(np.sum(values <= values.min() + within))
+    return f"{n} of {values.size} grid cells are within {100 * within:.2f} points of the best."
 
 
 def grid_table(report, rows, cols, values: np.ndarray, row_name: str, col_name: str, marks: dict) -> None:
@@ -140,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     no_delta = mean_error(spec_only, patterns["constant"], exact_spec, ltc.LTCOptions(delta_a=1e3, delta_b=0.0))
     report("")
     report(f"Best: a = {best_a:g}, b = {best_b:g}: {100 * err1[ia, ib]:.2f} % (defaults: {100 * d_default:.2f} %; "
-           f"no correction, Delta = 1: {100 * no_delta:.2f} %).")
+           f"no correction, Delta = 1: {100 * no_delta:.2f} %). {flatness(err1)}")
     report("")
 
     # Stage 2: LOD_SCALE and BIAS_MAX on the step and smooth patterns, paper fetch.
@@ -163,7 +169,8 @@ def main(argv: list[str] | None = None) -> int:
     report("")
     b = per[i2][j2]
     report(f"Best: LOD_SCALE = {best_s:g}, BIAS_MAX = {best_bm:g}: {100 * err2[i2, j2]:.2f} % "
-           f"(step {100 * b['step']:.2f} %, smooth {100 * b['smooth']:.2f} %).")
+           f"(step {100 * b['step']:.2f} %, smooth {100 * b['smooth']:.2f} %). {flatness(err2)} "
+           f"(BIAS_MAX = 1e6 is Eq. 5's bias switched off.)")
     report("")
     orig = [objective("original", s, base.bias_max) for s in LOD_SCALE_GRID]
     orig_err = [(c["step"] + c["smooth"]) / 2 for c in orig]

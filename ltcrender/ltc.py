@@ -20,12 +20,12 @@ FETCHES = {"paper": 0, "original": 1}
 RECORD_STRIDE = 12  # kernels/ltc_render.cl
 SCENE_STRIDE = 21
 # Eq. 6's constants: Delta = sigmoid(2 (a cos theta + b)). See benchmarks/calibrate_ltc.py.
-DELTA_A, DELTA_B = 6.0, -0.5
+DELTA_A, DELTA_B = 6.0, -2.0
 # Level of detail = log2(LOD_SCALE * d * max(Hp, Wp)), d the light plane's distance over the
 # light's size in LTC space (the lobe's footprint on the plane). See benchmarks/calibrate_ltc.py.
-LOD_SCALE = 0.7
+LOD_SCALE = 0.8
 # b_max of Eq. 5, in texture units: a p5 clamped this far uses the coarsest level.
-BIAS_MAX = 0.5
+BIAS_MAX = 2.5
 # The fetch backward uses one private pyramid buffer per part (see fetch_backward_parts);
 # at most this many bytes for all of them.
 PARTS_MAX_BYTES = 256 << 20
