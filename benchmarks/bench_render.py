@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import hashlib
 import os
 import statistics
@@ -99,6 +100,18 @@ def load_line(when: str) -> str:
 
 
 # --------------------------------------------------------------------------- exact renders, cached
+@functools.cache
+def _exact_source() -> str:
+    """The exact kernel's source (includes inlined) as this process builds it: read once, and the
+    program built right then, so that a kernel edited while a benchmark runs cannot file renders
+    of the old program under the new source's key."""
+    from ltcrender import exact, runtime
+
+    source = runtime.kernel_source(exact._KERNEL_FILE)
+    runtime.get_program(exact._KERNEL_FILE, "float", (("BRDF_VECTOR_WIDTH", str(exact.VECTOR_WIDTH)),))
+    return source
+
+
 def exact_cached(svbrdf: torch.Tensor, pattern: torch.Tensor, cache: Path, setup=None,
                  supersample: int | None = None) -> tuple[np.ndarray, dict]:
     """The exact render ``[3, H, W]`` of one material ``svbrdf [1, 10, H, W]``, from the cache
@@ -106,12 +119,11 @@ def exact_cached(svbrdf: torch.Tensor, pattern: torch.Tensor, cache: Path, setup
     made, on whatever load the machine had then)."""
     from ltcrender import CaptureSetup
     from ltcrender.exact import auto_supersample, render_exact
-    from ltcrender.runtime import kernel_source
 
     setup = setup or CaptureSetup()
     ss = supersample or auto_supersample(svbrdf, pattern.shape, setup)
     h = hashlib.sha256()
-    for part in (CACHE_VERSION, kernel_source("exact_render.cl"), repr(setup), str(ss),
+    for part in (CACHE_VERSION, _exact_source(), repr(setup), str(ss),
                  str(tuple(svbrdf.shape)), str(tuple(pattern.shape))):
         h.update(part.encode())
     h.update(np.ascontiguousarray(svbrdf.numpy(), np.float32).tobytes())
