@@ -24,17 +24,16 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import hashlib
 import os
 import platform
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from benchmarks_md import write_section
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -48,31 +47,6 @@ TARGET_SECONDS = 8.0
 # Quoted from the issue for context (not measured here): Heitz et al.'s fitLTC, 64 x 64 table,
 # 32 x 32 samples, on their test lights; their single-threaded C++ fitter on this machine.
 REFERENCE_FIGURES = {"f1_rms": 1.46, "f1_median": 2.0, "schlick_rms": 8.3, "schlick_median": 2.7, "seconds": 80.0}
-
-
-# --------------------------------------------------------------------------- BENCHMARKS.md
-def write_section(path: Path, name: str, body: str) -> None:
-    """Replace (or append) the ``<!-- name:begin -->`` ... ``<!-- name:end -->`` section of
-    ``path``, keeping the other sections; read-modify-write under the lock file that the other
-    benchmark scripts use for the same file, then an atomic replace."""
-    import fcntl
-
-    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
-    block = f"{begin}\n{body.rstrip()}\n{end}"
-    path = Path(path)
-    digest = hashlib.sha1(str(path.resolve()).encode()).hexdigest()[:12]
-    lock = Path(tempfile.gettempdir()) / f"benchmarks-md-{digest}.lock"
-    with open(lock, "a") as lf:
-        fcntl.flock(lf, fcntl.LOCK_EX)
-        text = path.read_text() if path.exists() else "# Benchmarks\n"
-        i, j = text.find(begin), text.find(end)
-        if i >= 0 and j > i:
-            text = text[:i] + block + text[j + len(end):]
-        else:
-            text = text.rstrip("\n") + "\n\n" + block + "\n"
-        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-        tmp.write_text(text)
-        os.replace(tmp, path)
 
 
 # --------------------------------------------------------------------------- machine

@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import os
 import sys
 import time
 from pathlib import Path
 
 import torch
+from benchmarks_md import write_section
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -31,20 +31,6 @@ from reconstruct.metrics import image_rmse, map_rmse  # noqa: E402
 # Novel point lights for re-rendering (world positions, unit radiant intensity scaled below).
 RELIGHT_POSITIONS = ((0.0, 0.0, 1.0), (-0.6, 0.4, 0.8), (0.5, -0.5, 0.6))
 RELIGHT_INTENSITY = 0.6
-
-
-def update_section(name: str, text: str) -> None:
-    path = ROOT / "BENCHMARKS.md"
-    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
-    old = path.read_text() if path.exists() else "# Benchmarks\n"
-    block = f"{begin}\n{text.rstrip()}\n{end}"
-    if begin in old and end in old:
-        new = old[: old.index(begin)] + block + old[old.index(end) + len(end):]
-    else:
-        new = old.rstrip() + "\n\n" + block + "\n"
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(new)
-    os.replace(tmp, path)
 
 
 def main() -> None:
@@ -87,7 +73,7 @@ def main() -> None:
                      f"{m['specular']:.4f} | {m['average']:.4f} | {relit:.4f} |")
     text = "## Trained model on the held-out set\n\n" + "\n".join(lines)
     print(text)
-    update_section("model", text)
+    write_section(ROOT / "BENCHMARKS.md", "model", text)
 
 
 if __name__ == "__main__":

@@ -32,12 +32,12 @@ import os
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from benchmarks_md import write_section
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_BENCHMARKS = REPO / "BENCHMARKS.md"
@@ -49,32 +49,6 @@ HETEROGENEOUS = ("smooth", "step", "noise")
 SPEED_RATIO_TARGET = 20.0
 RENDER_SHARE_TARGET = 0.10
 CACHE_VERSION = "exact-v1"
-
-
-# --------------------------------------------------------------------------- BENCHMARKS.md
-def write_section(path: Path, name: str, body: str) -> None:
-    """Replace (or append) the ``<!-- name:begin -->`` ... ``<!-- name:end -->`` section of
-    ``path``, keeping everything else; read-modify-write right before an atomic replace, under a
-    lock (a file in the temporary folder) shared with the other benchmark scripts."""
-    import fcntl
-
-    begin, end = f"<!-- {name}:begin -->", f"<!-- {name}:end -->"
-    block = f"{begin}\n{body.rstrip()}\n{end}"
-    path = Path(path)
-    # The lock file lives outside the repository (no stray file in the work tree).
-    digest = hashlib.sha1(str(path.resolve()).encode()).hexdigest()[:12]
-    lock = Path(tempfile.gettempdir()) / f"benchmarks-md-{digest}.lock"
-    with open(lock, "a") as lf:
-        fcntl.flock(lf, fcntl.LOCK_EX)
-        text = path.read_text() if path.exists() else "# Benchmarks\n"
-        i, j = text.find(begin), text.find(end)
-        if i >= 0 and j > i:
-            text = text[:i] + block + text[j + len(end):]
-        else:
-            text = text.rstrip("\n") + "\n\n" + block + "\n"
-        tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-        tmp.write_text(text)
-        os.replace(tmp, path)
 
 
 # --------------------------------------------------------------------------- machine

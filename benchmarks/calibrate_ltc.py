@@ -40,8 +40,8 @@ from bench_render import (  # noqa: E402
     load_line,
     machine_lines,
     relative_rmse,
-    write_section,
 )
+from benchmarks_md import write_section  # noqa: E402
 
 SECTION = "calibrate"
 DELTA_A_GRID = (0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 32.0)
