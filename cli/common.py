@@ -79,14 +79,17 @@ class Progress:
         self.label, self.total, self.unit, self.every = label, total, unit, every
         self.start = self.last = time.perf_counter()
         self.tty = sys.stderr.isatty()
+        self.first: int | None = None  # work already done when the first update arrives (a resume)
 
     def update(self, done: int) -> None:
         now = time.perf_counter()
         if not self.tty and now - self.last < self.every and done < self.total:
             return
         self.last = now
+        if self.first is None:
+            self.first = done - 1
         elapsed = now - self.start
-        rate = done / elapsed if elapsed > 0 else 0.0
+        rate = (done - self.first) / elapsed if elapsed > 0 else 0.0
         eta = (self.total - done) / rate if rate > 0 else float("inf")
         width = 30
         filled = int(width * done / max(self.total, 1))
