@@ -126,11 +126,13 @@ def _screen(setup: CaptureSetup) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     return corners[0], corners[1] - corners[0], corners[3] - corners[0], normal / np.linalg.norm(normal)
 
 
-def auto_supersample(svbrdf, pattern_shape: Sequence[int], setup: CaptureSetup | None = None) -> int:
+def auto_supersample(svbrdf, pattern_shape: Sequence[int], setup: CaptureSetup | None = None,
+                     points: np.ndarray | None = None) -> int:
     """The supersampling :func:`render_exact` picks when ``supersample=None`` (module docstring).
 
     ``svbrdf``: ``[B, 10, H, W]`` tensor or array (only roughness and the map size are used);
-    ``pattern_shape``: ``(3, Hp, Wp)`` or ``(Hp, Wp)``. Returns an int in ``[1, 8]``.
+    ``pattern_shape``: ``(3, Hp, Wp)`` or ``(Hp, Wp)``; ``points``: the texels' world points
+    (``[H, W, 3]``, default ``setup.surface_points``). Returns an int in ``[1, 8]``.
     """
     setup = _check_setup(setup)
     r = svbrdf[:, 6]
@@ -139,7 +141,8 @@ def auto_supersample(svbrdf, pattern_shape: Sequence[int], setup: CaptureSetup |
     hp, wp = (int(pattern_shape[-2]), int(pattern_shape[-1]))
     c0, e1, e2, normal = _screen(setup)
     texel = max(np.linalg.norm(e1) / wp, np.linalg.norm(e2) / hp)
-    points = setup.surface_points(int(svbrdf.shape[-2]), int(svbrdf.shape[-1]))
+    if points is None:
+        points = setup.surface_points(int(svbrdf.shape[-2]), int(svbrdf.shape[-1]))
     d_min = float(np.min((points - c0) @ normal))
     if d_min <= 0:  # some texel lies behind the screen's plane: no bound, use the cap
         return AUTO_SUPERSAMPLE_MAX
@@ -173,12 +176,22 @@ def _output(out: np.ndarray, like) -> torch.Tensor:
     return result
 
 
-def _render_exact(svbrdf, pattern, setup, supersample, precision, kernel_name: str) -> torch.Tensor:
+def _check_points(points, height: int, width: int, setup: CaptureSetup) -> np.ndarray:
+    if points is None:
+        return setup.surface_points(height, width)
+    p = _as_array("points", points, 3)
+    if p.shape != (height, width, 3):
+        raise ValueError(f"points: expected [H, W, 3] = [{height}, {width}, 3] world points, got {p.shape}")
+    return p
+
+
+def _render_exact(svbrdf, pattern, setup, supersample, precision, kernel_name: str, points=None) -> torch.Tensor:
     precision = _check_precision(precision)
     maps = _check_svbrdf(svbrdf)
     pat = _check_pattern(pattern)
     setup = _check_setup(setup)
-    ss = auto_supersample(maps, pat.shape, setup) if supersample is None else _check_supersample(supersample)
+    world = _check_points(points, maps.shape[2], maps.shape[3], setup)
+    ss = auto_supersample(maps, pat.shape, setup, world) if supersample is None else _check_supersample(supersample)
     dtype = runtime.real_dtype(precision)
     batch, _, height, width = maps.shape
     _, hp, wp = pat.shape
@@ -187,10 +200,10 @@ def _render_exact(svbrdf, pattern, setup, supersample, precision, kernel_name: s
     geom = np.concatenate([c0, e1, e2, setup.camera_position(), normal, [setup.intensity * d_area]]).astype(dtype)
     emission, wpad = _emission(pat, ss, dtype)
     maps_d = np.ascontiguousarray(maps, dtype)
-    points = np.ascontiguousarray(setup.surface_points(height, width), dtype)
+    points_d = np.ascontiguousarray(world, dtype)
     out = np.empty((batch, 3, height, width), dtype)
     out_buf = runtime.empty_device(out.nbytes)
-    buffers = [runtime.to_device(a) for a in (maps_d, points, geom, emission)]
+    buffers = [runtime.to_device(a) for a in (maps_d, points_d, geom, emission)]
     _launch(kernel_name, precision, batch * height * width, *buffers,
             *(np.int32(n) for n in (batch, height, width, hp, wp, ss, wpad)), out_buf)
     runtime.from_device(out_buf, out)
@@ -198,7 +211,8 @@ def _render_exact(svbrdf, pattern, setup, supersample, precision, kernel_name: s
 
 
 def render_exact(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | None = None,
-                 supersample: int | None = None, precision: str = "float") -> torch.Tensor:
+                 supersample: int | None = None, precision: str = "float",
+                 points: np.ndarray | None = None) -> torch.Tensor:
     """Eq. 1 by brute force over the whole screen: the reference of every accuracy figure.
 
     Args:
@@ -213,6 +227,9 @@ def render_exact(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetu
             a positive int up to 64, or ``None`` for the automatic choice (module docstring,
             :func:`auto_supersample`).
         precision: ``"float"`` or ``"double"`` (the kernel's double build, for tests).
+        points: ``[H, W, 3]`` world points of the texels, for surfaces other than the sample
+            square (a whole table seen by a camera); ``None`` means ``setup.surface_points(H, W)``.
+            The view vector of each texel still points to ``setup.camera_position()``.
 
     Returns:
         ``[B, 3, H, W]`` linear radiance, ``torch.float32`` (``torch.float64`` for
@@ -223,7 +240,7 @@ def render_exact(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetu
             or non-unit length, values outside ``[0, 1]``, a non-positive ``supersample``.
         DeviceError: no OpenCL device (or no double precision for ``precision="double"``).
     """
-    return _render_exact(svbrdf, pattern, setup, supersample, precision, "render_exact")
+    return _render_exact(svbrdf, pattern, setup, supersample, precision, "render_exact", points)
 
 
 def render_exact_scalar(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | None = None,

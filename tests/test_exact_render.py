@@ -384,3 +384,20 @@ def test_point_light_bad_input(kwargs, name):
     svbrdf[0, 0:3, 0, 0] = 0
     with pytest.raises(ValueError, match=r"^svbrdf: .*zero length"):
         render_point_light(svbrdf, (0.0, 0.0, 1.0))
+
+
+def test_explicit_world_points_are_used_per_texel():
+    # Flipping the maps and their world points together flips the image: each texel is shaded at
+    # the point it is given, not at its place in the map grid.
+    from reconstruct import procedural
+
+    setup = CaptureSetup()
+    maps = procedural.generate(5, 16)[None]
+    pattern = torch.rand(3, 8, 8, generator=torch.Generator().manual_seed(0))
+    points = setup.surface_points(16, 16)
+    plain = render_exact(maps, pattern, setup, supersample=1)
+    flipped = render_exact(maps.flip(-2), pattern, setup, supersample=1, points=points[::-1].copy())
+    torch.testing.assert_close(flipped.flip(-2), plain, rtol=1e-5, atol=1e-7)
+    assert not torch.allclose(render_exact(maps.flip(-2), pattern, setup, supersample=1).flip(-2), plain)
+    with pytest.raises(ValueError, match="points"):
+        render_exact(maps, pattern, setup, points=points[:8])
