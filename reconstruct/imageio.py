@@ -41,6 +41,7 @@ from .encoding import srgb_to_linear
 __all__ = [
     "atomic_write",
     "read_image",
+    "read_camera_metadata",
     "write_png",
     "write_exr",
     "read_exr",
@@ -243,6 +244,47 @@ def read_image(path: str | os.PathLike, linearize: bool = False) -> np.ndarray:
         pixels = pixels.copy()
         pixels[..., colour] = lin
     return np.ascontiguousarray(pixels, dtype=np.float32)
+
+
+# EXIF FocalPlaneResolutionUnit values (TIFF/EXIF: 2 inch, 3 centimetre, 4 mm, 5 micrometre).
+_MM_PER_RESOLUTION_UNIT = {2: 25.4, 3: 10.0, 4: 1.0, 5: 1e-3}
+
+
+def read_camera_metadata(path: str | os.PathLike) -> dict[str, float]:
+    """The camera facts of an image's EXIF block that fix its field of view, as far as present.
+
+    Returns a dict with ``width``, ``height`` (as displayed, after the EXIF orientation) and,
+    when the file has them, ``focal_mm`` (Exif:FocalLength), ``focal_35mm``
+    (Exif:FocalLengthIn35mmFilm) and ``sensor_width_mm`` (the sensor's extent along the
+    displayed width, from Exif:FocalPlaneXResolution/YResolution and its unit). Raises
+    :class:`InputError` as :func:`read_image` does.
+    """
+    name = os.fspath(path)
+    _check_file(name)
+    inp = oiio.ImageInput.open(name)
+    if inp is None:
+        raise InputError(f"{name}: not a readable image ({_one_line(oiio.geterror())})")
+    try:
+        spec = inp.spec()
+        orientation = spec.get_int_attribute("Orientation", 1)
+        width, height = spec.width, spec.height
+        quarter_turn = orientation in (5, 6, 7, 8)  # EXIF orientations that swap the axes
+        info: dict[str, float] = {"width": float(height if quarter_turn else width),
+                                  "height": float(width if quarter_turn else height)}
+        focal = spec.get_float_attribute("Exif:FocalLength", 0.0)
+        if focal > 0:
+            info["focal_mm"] = focal
+        focal_35 = spec.get_float_attribute("Exif:FocalLengthIn35mmFilm", 0.0)
+        if focal_35 > 0:
+            info["focal_35mm"] = focal_35
+        unit = _MM_PER_RESOLUTION_UNIT.get(spec.get_int_attribute("Exif:FocalPlaneResolutionUnit", 2))
+        key = "Exif:FocalPlaneYResolution" if quarter_turn else "Exif:FocalPlaneXResolution"
+        resolution = spec.get_float_attribute(key, 0.0)  # pixels per unit along the displayed width
+        if unit and resolution > 0:
+            info["sensor_width_mm"] = info["width"] / resolution * unit
+    finally:
+        inp.close()
+    return info
 
 
 def _read_pixels(name: str) -> tuple[np.ndarray, bool, int, int]:
