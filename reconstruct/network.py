@@ -207,19 +207,32 @@ class SVBRDFNet(nn.Module):
         """Number of trainable parameters."""
         return sum(p.numel() for p in self.parameters() if p.requires_grad)
 
-    def prepare_input(self, image: torch.Tensor) -> torch.Tensor:
-        """Transformed image, plus position channels if enabled: ``[B, 3 (+2), H, W]``."""
+    def prepare_input(self, image: torch.Tensor, positions: torch.Tensor | None = None) -> torch.Tensor:
+        """Transformed image, plus position channels if enabled: ``[B, 3 (+2), H, W]``.
+
+        ``positions`` (``[2, H, W]`` or ``[B, 2, H, W]``) replaces the default
+        ``position_grid(H, W)``: a tile of a larger image passes the coordinates of its
+        pixels in the whole sample, so the network still knows where each pixel lies
+        relative to the screen. Ignored by a network built without position channels.
+        """
         if image.dim() != 4 or image.shape[1] != IMAGE_CHANNELS:
             raise ValueError(f"image: expected [B, {IMAGE_CHANNELS}, H, W], got shape {tuple(image.shape)}")
         x = transform_input(image, self.input_scale)
         if self.position_channels:
             b, _, h, w = x.shape
-            pos = position_grid(h, w, device=x.device, dtype=x.dtype)
+            if positions is None:
+                pos = position_grid(h, w, device=x.device, dtype=x.dtype)
+            else:
+                if positions.dim() not in (3, 4) or tuple(positions.shape[-3:]) != (POSITION_CHANNELS, h, w):
+                    raise ValueError(f"positions: expected [{POSITION_CHANNELS}, {h}, {w}] or "
+                                     f"[B, {POSITION_CHANNELS}, {h}, {w}], got shape {tuple(positions.shape)}")
+                pos = positions.to(device=x.device, dtype=x.dtype)
             x = torch.cat([x, pos.expand(b, -1, -1, -1)], dim=1)
         return x
 
-    def forward(self, image: torch.Tensor) -> torch.Tensor:
-        x = self.prepare_input(image)
+    def forward(self, image: torch.Tensor, positions: torch.Tensor | None = None) -> torch.Tensor:
+        """``image [B, 3, H, W]`` -> SVBRDF ``[B, 10, H, W]``; ``positions`` as for :meth:`prepare_input`."""
+        x = self.prepare_input(image, positions)
         h, w = x.shape[-2:]
         m = self.pad_multiple
         pad_h, pad_w = (-h) % m, (-w) % m
