@@ -83,11 +83,11 @@ class Progress:
 
     def update(self, done: int) -> None:
         now = time.perf_counter()
+        if self.first is None:  # before the throttle: a resumed run's rate counts from its first step
+            self.first = done - 1
         if not self.tty and now - self.last < self.every and done < self.total:
             return
         self.last = now
-        if self.first is None:
-            self.first = done - 1
         elapsed = now - self.start
         rate = (done - self.first) / elapsed if elapsed > 0 else 0.0
         eta = (self.total - done) / rate if rate > 0 else float("inf")

@@ -1,0 +1,120 @@
+"""``svbrdf-run``: one photo of a capture in, material maps out."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cli.common import Parser, positive_int, run
+
+EXAMPLE = """examples:
+  svbrdf-run photo.jpg --out maps/                       # FOV from EXIF, the model's geometry
+  svbrdf-run photo.jpg --out maps/ --screen 20 --distance 20 --gap 2 --fov 68
+  svbrdf-run photo.jpg --out maps/ --markers --white-balance frame
+  svbrdf-run photo.jpg --out maps/ --crop 1210,380,1790,960 --exposure auto
+  svbrdf-run photo.jpg --out maps/ --size 512             # tiled inference at 512 x 512
+
+Finding the sample: by default (FOV mode) the camera is taken to stand where the capture
+geometry puts it, looking straight down, and the sample is the mirror-configuration square seen
+through the given (or EXIF) horizontal field of view. --markers detects the printed frame of
+svbrdf-frame instead (any camera pose); --crop takes a pixel rectangle.
+
+Exposure: by default the photo's linear values are radiance in units of the screen's white
+(lock the exposure so the screen's white would just reach the top of the range); --exposure K
+says the photo is K times brighter than that; --exposure auto matches the brightness the model
+saw in training (an unknown exposure, at the cost of absolute albedo).
+
+Writes normal.png diffuse.png roughness.png specular.png maps.exr rerender.png relit.png
+summary.png material.mtlx into --out.
+"""
+
+
+def _box(text: str) -> tuple[float, float, float, float]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X0,Y0,X1,Y1 in pixels, got {text!r}") from None
+    if len(values) != 4:
+        raise argparse.ArgumentTypeError(f"expected four numbers X0,Y0,X1,Y1, got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def _white_balance(text: str):
+    return "frame" if text == "frame" else _box(text)
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _exposure(text: str):
+    return "auto" if text == "auto" else _positive(text)
+
+
+def _fov(text: str) -> float:
+    value = _positive(text)
+    if value >= 180:
+        raise argparse.ArgumentTypeError(f"a field of view must be below 180 degrees, got {text}")
+    return value
+
+
+def build_parser() -> Parser:
+    p = Parser(prog="svbrdf-run", description="Estimate the SVBRDF maps of a flat material from one photo "
+               "taken under the learned light pattern (see svbrdf-pattern).", epilog=EXAMPLE)
+    p.add_argument("photo", help="the photo: JPEG, PNG, TIFF, EXR, HDR (8/16-bit sRGB or linear float)")
+    p.add_argument("--out", required=True, help="output folder (created; existing map files are replaced)")
+    p.add_argument("--model", help="model file from svbrdf-train (default: the shipped model)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--markers", action="store_true", help="find the sample by the printed marker frame")
+    where.add_argument("--crop", type=_box, metavar="X0,Y0,X1,Y1", help="the sample's pixel rectangle")
+    p.add_argument("--screen", type=_positive, metavar="L", help="screen side length (any unit)")
+    p.add_argument("--distance", type=_positive, metavar="H", help="screen (and camera) height above the sample")
+    p.add_argument("--gap", type=float, metavar="D", help="gap between the camera and the screen's near edge")
+    p.add_argument("--fov", type=_fov, metavar="DEG", help="the photo's horizontal field of view (default: EXIF)")
+    p.add_argument("--exposure", type=_exposure, default=1.0, metavar="K|auto", help="exposure (see below)")
+    p.add_argument("--white-balance", type=_white_balance, metavar="X0,Y0,X1,Y1|frame",
+                   help="neutralise a grey-card region, or the frame's white paper (with --markers)")
+    p.add_argument("--size", type=positive_int, help="output resolution (default: the model's; larger is tiled)")
+    p.add_argument("--force", action="store_true", help="run even for a geometry the model was not trained for")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+
+    def body() -> int:
+        from ltcrender.errors import InputError
+        from reconstruct import load_model
+        from reconstruct.pipeline import RunOptions, run_photo
+
+        if args.white_balance == "frame" and not args.markers:
+            raise InputError("--white-balance frame needs --markers (the frame's paper is found through them)")
+        if args.gap is not None and args.gap < 0:
+            raise InputError(f"--gap must be >= 0, got {args.gap}")
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise InputError(f"{out}: exists and is not a folder")
+        model = load_model(args.model)
+        mode = "markers" if args.markers else "crop" if args.crop else "fov"
+        options = RunOptions(mode=mode, screen=args.screen, distance=args.distance, gap=args.gap,
+                             fov_deg=args.fov, crop=args.crop, exposure=args.exposure,
+                             white_balance=args.white_balance, size=args.size, force=args.force)
+        result = run_photo(args.photo, out, model, options, log=lambda line: print(line, file=sys.stderr))
+        for note in result.notes:
+            print(note, file=sys.stderr)
+        split = ", ".join(f"{k} {v:.2f} s" for k, v in result.timings.items())
+        print(f"wrote {out}/summary.png and the maps ({split}; total {sum(result.timings.values()):.2f} s)")
+        return 0
+
+    return run("svbrdf-run", body)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

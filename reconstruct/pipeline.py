@@ -1,0 +1,189 @@
+"""``svbrdf-run``'s job as one function: photo in, material maps out, with the time of each stage.
+
+Stages: *decode* (read and linearise the photo), *detection* (find the sample: FOV geometry,
+marker frame or a hand crop; check the capture geometry against the model's), *inference*
+(rectify, expose, white-balance, run the network, tiled above its resolution) and *writing*
+(the maps and the pictures of ``reconstruct.exports``). Nothing is written before the last stage,
+and a failure there removes what was written, so a failed run leaves the output folder as it was.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ltcrender.errors import InputError
+from ltcrender.geometry import CaptureSetup
+
+from . import photo as photo_mod
+from .model import ReconstructionModel
+
+# The camera found from the marker frame may stand this far (fraction of the screen's distance h)
+# from where the model's geometry puts it before the geometry is refused.
+CAMERA_POSITION_TOLERANCE = 0.1
+
+
+@dataclass
+class RunOptions:
+    """What ``svbrdf-run`` was asked to do (see ``cli/svbrdf_run.py`` for each option's meaning)."""
+
+    mode: str = "fov"  # "fov" | "markers" | "crop"
+    screen: float | None = None
+    distance: float | None = None
+    gap: float | None = None
+    fov_deg: float | None = None
+    crop: tuple[float, float, float, float] | None = None
+    exposure: float | str = 1.0
+    white_balance: tuple[float, float, float, float] | str | None = None
+    size: int | None = None
+    force: bool = False
+
+
+@dataclass
+class RunResult:
+    svbrdf: torch.Tensor  # [1, 10, N, N]
+    crop: torch.Tensor  # [1, 3, N, N] the rectified, exposed input
+    quad: np.ndarray  # (4, 2) the sample's corners in the photo
+    timings: dict[str, float] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    files: list[str] = field(default_factory=list)
+
+
+def capture_setup(model: ReconstructionModel, options: RunOptions) -> CaptureSetup:
+    """The capture's geometry: the model's, with any of screen / distance / gap the user gave."""
+    base = model.setup
+    l = options.screen if options.screen is not None else base.l
+    scale = l / base.l  # lengths the user did not give follow the screen's size
+    h = options.distance if options.distance is not None else base.h * scale
+    delta = options.gap if options.gap is not None else base.delta * scale
+    try:
+        return CaptureSetup(l=l, h=h, delta=delta, s=base.s * scale,
+                            light_shift=tuple(v * scale for v in base.light_shift),
+                            light_tilt=base.light_tilt, intensity=base.intensity)
+    except ValueError as exc:
+        raise InputError(f"capture geometry: {exc}") from None
+
+
+def camera_from_homography(homography: np.ndarray, width: int, height: int, fov_x: float) -> np.ndarray:
+    """The pinhole's position in normalised sample units ((3,), z up) from the plane homography of
+    normalised sample coordinates and the camera's intrinsics (``K^-1 H ~ [r1 r2 t]``)."""
+    f = width / 2 / math.tan(fov_x / 2)
+    k = np.array([[f, 0.0, width / 2], [0.0, f, height / 2], [0.0, 0.0, 1.0]])
+    m = np.linalg.solve(k, np.asarray(homography, np.float64))
+    m = m / math.sqrt(np.linalg.norm(m[:, 0]) * np.linalg.norm(m[:, 1]))
+    if m[2, 2] < 0:  # the sample's centre must lie in front of the camera
+        m = -m
+    r1, r2, t = m[:, 0], m[:, 1], m[:, 2]
+    r1 = r1 / np.linalg.norm(r1)
+    r2 = r2 - r1 * (r1 @ r2)
+    r2 = r2 / np.linalg.norm(r2)
+    r_t = np.stack([r1, r2, np.cross(r1, r2)], 1)  # world-to-camera rotation, R^T
+    return -r_t.T @ t
+
+
+def _find_sample(options: RunOptions, picture: photo_mod.Photo, setup: CaptureSetup,
+                 notes: list[str]) -> np.ndarray:
+    fov = math.radians(options.fov_deg) if options.fov_deg is not None else picture.fov_x
+    if options.mode == "crop":
+        if options.crop is None:
+            raise InputError("--crop needs X0,Y0,X1,Y1")
+        x0, y0, x1, y1 = options.crop
+        if not (x1 > x0 and y1 > y0):
+            raise InputError(f"--crop {x0:g},{y0:g},{x1:g},{y1:g}: X1 and Y1 must exceed X0 and Y0")
+        homography = photo_mod.homography_from_crop(options.crop)
+        what = "--crop"
+        notes.append("sample from the hand crop (camera assumed straight above it)")
+    elif options.mode == "markers":
+        from .markers import detect_frame
+
+        homography = detect_frame(picture.linear)
+        what = "the marker frame"
+        if fov is None:
+            notes.append("no field of view known (no --fov, no EXIF focal length): camera position not checked")
+        else:
+            found = camera_from_homography(homography, picture.width, picture.height, fov)
+            expected = setup.camera_position() / setup.s
+            error = float(np.linalg.norm(found - expected)) / (setup.h / setup.s)
+            notes.append(f"camera found at {np.round(found * setup.s, 3).tolist()} "
+                         f"(expected {np.round(expected * setup.s, 3).tolist()}, off by {100 * error:.1f} % of h)")
+            if error > CAMERA_POSITION_TOLERANCE and not options.force:
+                raise InputError(
+                    f"{picture.path}: the camera stands {100 * error:.0f} % of the screen's distance from where "
+                    f"the model's geometry puts it (found {np.round(found * setup.s, 3).tolist()}, expected "
+                    f"{np.round(expected * setup.s, 3).tolist()}); the model was not trained for this capture "
+                    "(--force to run anyway)")
+    elif options.mode == "fov":
+        if fov is None:
+            raise InputError(f"{picture.path}: no field of view: pass --fov DEG (the photo has no EXIF focal "
+                             "length), or use --markers or --crop")
+        homography = photo_mod.homography_from_fov(picture.width, picture.height, setup, fov)
+        what = f"the capture geometry and a {math.degrees(fov):.1f} degree field of view"
+        source = "--fov" if options.fov_deg is not None else picture.fov_source
+        notes.append(f"sample from the capture geometry, FOV {math.degrees(fov):.2f} deg ({source})")
+    else:
+        raise ValueError(f"unknown mode {options.mode!r}")
+    photo_mod.check_inside(photo_mod.sample_quad(homography), picture.width, picture.height, what)
+    return homography
+
+
+def _white_balance(options: RunOptions, picture: photo_mod.Photo, homography: np.ndarray) -> np.ndarray | None:
+    wb = options.white_balance
+    if wb is None:
+        return None
+    if wb == "frame":
+        from .markers import paper_mean
+
+        reference = paper_mean(picture.linear, homography)
+    else:
+        reference = photo_mod.region_mean(picture.linear, wb, "--white-balance region")
+    return photo_mod.white_balance_gains(reference)
+
+
+def run_photo(path: str | os.PathLike, out_dir: str | os.PathLike, model: ReconstructionModel,
+              options: RunOptions, log: Callable[[str], None] = lambda _: None) -> RunResult:
+    """Photo at ``path`` -> maps and pictures in ``out_dir`` (module docstring)."""
+    from .exports import write_outputs
+    from .inference import predict_maps
+
+    timings: dict[str, float] = {}
+    notes: list[str] = []
+    t0 = time.perf_counter()
+    picture = photo_mod.read_photo(path)
+    timings["decode"] = time.perf_counter() - t0
+    log(f"read {picture.width}x{picture.height} photo in {timings['decode']:.2f} s")
+
+    t0 = time.perf_counter()
+    setup = capture_setup(model, options)
+    model.check_setup(setup, force=options.force)
+    homography = _find_sample(options, picture, setup, notes)
+    quad = photo_mod.sample_quad(homography)
+    gains = _white_balance(options, picture, homography)
+    timings["detection"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    train_size = int(model.info.get("size", 128))
+    size = options.size or train_size
+    crop = photo_mod.rectify(picture.linear, homography, size)[None]
+    if gains is not None:
+        crop = crop * torch.from_numpy(gains.astype(np.float32))[None, :, None, None]
+        notes.append("white balance gains " + ", ".join(f"{g:.3f}" for g in gains))
+    reference = None
+    if options.exposure == "auto":
+        reference = photo_mod.reference_mean_radiance(model.pattern, model.setup, train_size)
+    scale = photo_mod.exposure_scale(crop, options.exposure, reference)
+    crop = crop * scale
+    if options.exposure == "auto":
+        notes.append(f"auto exposure: input scaled by {scale:.4g}")
+    svbrdf = predict_maps(model, crop, size=size)
+    timings["inference"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    files = write_outputs(out_dir, svbrdf, crop, model, photo=picture.linear, crop_outline=quad)
+    timings["writing"] = time.perf_counter() - t0
+    return RunResult(svbrdf, crop, quad, timings, notes, [os.fspath(f) for f in files or []])
