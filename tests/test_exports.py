@@ -1,0 +1,209 @@
+"""Tests of reconstruct.exports: the files svbrdf-run writes, read back, and failure cleanup."""
+
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+import torch
+
+import ltcrender
+from ltcrender import CaptureSetup
+from ltcrender.errors import InputError
+from ltcrender.exact import render_point_light
+from reconstruct import exports
+from reconstruct.exports import (
+    MTLX_FILE,
+    OUTPUT_FILES,
+    RERENDER_FILE,
+    OutputFolder,
+    relight_lights,
+    specular_ior_and_tint,
+    tone_map,
+    write_outputs,
+)
+from reconstruct.imageio import read_image, write_png
+from reconstruct.material_io import load_material
+from reconstruct.model import ReconstructionModel
+from reconstruct.network import SVBRDFNet
+from reconstruct.procedural import generate
+
+SIZE = 24
+
+
+@pytest.fixture(scope="module")
+def model() -> ReconstructionModel:
+    torch.manual_seed(0)
+    net = SVBRDFNet(width=4, enc_blocks=[1], middle_blocks=1, dec_blocks=[1])
+    g = torch.Generator().manual_seed(1)
+    pattern = torch.rand(3, 16, 16, generator=g)
+    return ReconstructionModel(net, pattern, CaptureSetup(), {"size": SIZE, "steps": 0})
+
+
+@pytest.fixture(scope="module")
+def material() -> torch.Tensor:
+    return generate(7, SIZE)[None]
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory, model, material):
+    """Outputs of the true maps with, as the crop, their own LTC render: the re-render must match it."""
+    out = tmp_path_factory.mktemp("run") / "out"
+    crop = ltcrender.render(material, model.pattern, model.setup)
+    photo = torch.nn.functional.pad(crop[0], (10, 30, 5, 15))
+    outline = [(10, 5), (10 + SIZE - 1, 5), (10 + SIZE - 1, 5 + SIZE - 1), (10, 5 + SIZE - 1)]
+    paths = write_outputs(out, material, crop, model, photo=photo, crop_outline=outline,
+                          metadata={"svbrdf:source": "test"})
+    return out, paths, crop
+
+
+def test_every_output_is_written_and_nothing_else(written):
+    out, paths, _ = written
+    assert sorted(os.listdir(out)) == sorted(OUTPUT_FILES)  # no staging folder left behind
+    assert sorted(paths) == sorted(str(out / n) for n in OUTPUT_FILES)
+    for name in OUTPUT_FILES:
+        if name.endswith(".png"):
+            img = read_image(out / name)
+            assert img.ndim == 3 and min(img.shape[:2]) >= SIZE
+
+
+def test_maps_read_back_through_the_project_loader(written, material):
+    out, _, _ = written
+    exr = load_material(out, source="exr")
+    assert torch.equal(exr, material[0])  # EXR: bit-exact
+    png = load_material(out, source="png")
+    # 16-bit codes: encoded step 1/65535; sRGB's steepest decode slope is 1/12.92... at most ~1e-4
+    # in linear albedo; normals, renormalised after quantisation, within a few 1e-5.
+    assert float((png - material[0]).abs().max()) < 2e-4
+
+
+def test_rerender_of_the_true_maps_matches_the_crop_under_one_exposure(written):
+    out, _, crop = written
+    img = read_image(out / RERENDER_FILE)
+    label_h = img.shape[0] - SIZE
+    left, right = img[label_h:, :SIZE], img[label_h:, -SIZE:]
+    # The crop *is* the maps' LTC render: with one shared exposure the halves are the same picture.
+    np.testing.assert_allclose(left, right, atol=1.5 / 255)
+    exposure = exports.shared_exposure(crop)
+    np.testing.assert_allclose(left, tone_map(crop[0], exposure), atol=0.6 / 255)
+    assert 0.2 < float(left.mean()) < 0.95  # exposed, not black or blown out
+
+
+def test_materialx_document_parses_and_names_files_that_exist(written):
+    out, _, _ = written
+    root = ET.parse(out / MTLX_FILE).getroot()
+    assert root.tag == "materialx"
+    files = [e.get("value") for e in root.iter("input") if e.get("type") == "filename"]
+    assert sorted(files) == ["diffuse.png", "normal.png", "roughness.png", "specular.png"]
+    for f in files:
+        assert not os.path.isabs(f) and (out / f).is_file()
+    colour = {e.get("value"): e.get("colorspace") for e in root.iter("input") if e.get("type") == "filename"}
+    assert colour == {"diffuse.png": "srgb_texture", "specular.png": "srgb_texture",
+                      "normal.png": None, "roughness.png": None}
+    shader = root.find("standard_surface")
+    assert shader is not None and shader.get("type") == "surfaceshader"
+
+
+def test_materialx_document_validates_against_the_standard_library(written):
+    mx = pytest.importorskip("MaterialX")
+    out, _, _ = written
+    doc = mx.createDocument()
+    mx.readFromXmlFile(doc, str(out / MTLX_FILE))
+    lib = mx.createDocument()
+    mx.loadLibraries(mx.getDefaultDataLibraryFolders(), mx.getDefaultDataSearchPath(), lib)
+    doc.importLibrary(lib)
+    ok, message = doc.validate()
+    assert ok, message
+    graph = doc.getNodeGraph("NG_svbrdf")
+    assert all(node.getNodeDef() is not None for node in graph.getNodes())  # every node resolves
+    assert graph.getNode("normal_map").getNodeDef().getNodeString() == "normalmap"
+
+
+def test_specular_mapping_reproduces_f0_at_normal_incidence():
+    g = np.random.default_rng(0)
+    ks = np.concatenate([g.uniform(0.0, 1.0, (200, 3)) ** 2, [[0.04, 0.04, 0.04], [0.9, 0.6, 0.2]]])
+    ks = np.clip(ks, None, 0.99)
+    ks = ks[ks.max(axis=1) >= 1e-4]
+    ior, tint = specular_ior_and_tint(ks)
+    f_normal = ((ior - 1) / (ior + 1)) ** 2  # dielectric Fresnel at normal incidence
+    np.testing.assert_allclose(f_normal[:, None] * tint, ks, rtol=1e-9, atol=1e-12)
+    assert (tint <= 1 + 1e-12).all() and (tint >= 0).all()  # a valid colour: no energy gain at grazing
+    assert math.isclose(float(specular_ior_and_tint(np.array([0.04, 0.04, 0.04]))[0]), 1.5, rel_tol=1e-9)
+
+
+def test_relight_lights_give_the_stated_irradiance_to_a_white_lambertian():
+    setup = CaptureSetup()
+    flat = torch.zeros(1, 10, 4, 4)
+    flat[:, 2] = 1.0  # normal +z
+    flat[:, 3:6] = 1.0  # k_d = 1
+    flat[:, 6] = 0.5  # r
+    # k_s = 0: Schlick still reflects (1 - v.h)^5, small away from grazing halfway vectors
+    for label, pos, intensity in relight_lights(setup):
+        assert math.isclose(float(np.linalg.norm(pos)), setup.h, rel_tol=1e-12)
+        img = render_point_light(flat, pos, intensity, setup)
+        centre = float(img[0, :, 1:3, 1:3].mean())  # around the sample's centre
+        assert centre == pytest.approx(0.8, rel=0.08), label
+
+
+def test_failed_write_leaves_nothing_and_keeps_old_files(tmp_path, model, material, monkeypatch):
+    crop = torch.rand(1, 3, SIZE, SIZE) * 0.2
+    calls = {"n": 0}
+    real = exports.write_png
+
+    def failing_write_png(path, image, bits=8):
+        calls["n"] += 1
+        if os.path.basename(path) == "summary.png":
+            raise OSError(28, "No space left on device", path)
+        real(path, image, bits=bits)
+
+    monkeypatch.setattr(exports, "write_png", failing_write_png)
+    fresh = tmp_path / "fresh"
+    with pytest.raises(OSError):
+        write_outputs(fresh, material, crop, model)
+    assert calls["n"] >= 2 and not fresh.exists()  # the folder this call created is gone too
+
+    old = tmp_path / "old"
+    old.mkdir()
+    write_png(old / "normal.png", np.zeros((2, 2, 3)))
+    before = (old / "normal.png").read_bytes()
+    with pytest.raises(OSError):
+        write_outputs(old, material, crop, model)
+    assert os.listdir(old) == ["normal.png"] and (old / "normal.png").read_bytes() == before
+
+
+def test_output_folder_commits_together_and_refuses_odd_names(tmp_path):
+    with OutputFolder(tmp_path / "o") as f:
+        with open(f.path("a.txt"), "w") as fh:
+            fh.write("a")
+        assert not (tmp_path / "o" / "a.txt").exists()  # staged, not yet in place
+        with pytest.raises(ValueError):
+            f.path("../escape.txt")
+    assert os.listdir(tmp_path / "o") == ["a.txt"]
+    with pytest.raises(FileNotFoundError), OutputFolder(tmp_path / "p") as f:
+        f.path("never.txt")  # named but never written: the commit fails and removes everything
+    assert not (tmp_path / "p").exists()
+
+
+def test_bad_inputs_are_one_line_input_errors(tmp_path, model, material):
+    with pytest.raises(InputError, match="svbrdf"):
+        write_outputs(tmp_path / "x", material[0], torch.zeros(1, 3, 8, 8), model)
+    with pytest.raises(InputError, match="crop"):
+        write_outputs(tmp_path / "x", material, torch.full((1, 3, 8, 8), float("nan")), model)
+    with pytest.raises(InputError, match="crop_outline"):
+        write_outputs(tmp_path / "x", material, torch.zeros(1, 3, 8, 8), model, photo=np.zeros((9, 9, 3)),
+                      crop_outline=[(0, 0), (1, 1)])
+    assert not (tmp_path / "x").exists()
+
+
+def test_crop_outline_is_drawn_where_the_corners_are():
+    photo = np.zeros((100, 200, 3), np.float32)
+    photo[40:60, 90:110] = 1.0  # something bright, so the exposure is finite
+    corners = [(20, 10), (180, 10), (180, 90), (20, 90)]
+    panel = exports._photo_panel(photo, corners, None, 200)  # scale 1, offset (0, 50)
+    green = (panel[..., 1] > 0.5) & (panel[..., 0] < 0.5) & (panel[..., 2] < 0.5)
+    assert green[60, 100] and green[140, 100] and green[100, 20] and green[100, 180]  # edges' midpoints
+    assert not green[100, 100] and not green[30, 100]
+    assert panel[60, 20, 0] > 0.8 and panel[60, 20, 1] < 0.5  # the first corner's red dot
