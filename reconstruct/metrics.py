@@ -21,3 +21,50 @@ def image_rmse(pred: torch.Tensor, target: torch.Tensor) -> float:
     from .encoding import linear_to_srgb
 
     return float((linear_to_srgb(pred) - linear_to_srgb(target)).pow(2).mean().sqrt())
+
+
+# SSIM of Wang et al. 2004 ("Image quality assessment: from error visibility to structural
+# similarity"), with the constants of their reference implementation (ssim_index.m).
+SSIM_WINDOW = 11
+SSIM_SIGMA = 1.5
+SSIM_K1 = 0.01
+SSIM_K2 = 0.03
+
+
+def gaussian_window(size: int = SSIM_WINDOW, sigma: float = SSIM_SIGMA) -> torch.Tensor:
+    """The normalised 1-D Gaussian ``[size]`` (float64) whose outer product is SSIM's window."""
+    t = torch.arange(size, dtype=torch.float64) - (size - 1) / 2
+    g = torch.exp(-(t * t) / (2 * sigma * sigma))
+    return g / g.sum()
+
+
+def ssim(x: torch.Tensor, y: torch.Tensor, data_range: float = 1.0) -> torch.Tensor:
+    """Mean SSIM of each image pair, ``x``, ``y`` ``[B, C, H, W]`` -> ``[B]`` (float64).
+
+    Gaussian-weighted local statistics (11 x 11 window, sigma 1.5; population moments, no
+    Bessel correction), ``C1 = (0.01 L)^2``, ``C2 = (0.03 L)^2`` with ``L = data_range``;
+    each channel on its own, the SSIM map averaged over channels and pixels. Only windows lying
+    wholly inside the image are used (``'valid'`` filtering, as the reference ssim_index.m does),
+    so no border convention enters and H, W must be at least 11.
+    """
+    if x.shape != y.shape or x.dim() != 4:
+        raise ValueError(f"ssim: expected two tensors [B, C, H, W] of one shape, got {list(x.shape)} "
+                         f"and {list(y.shape)}")
+    if min(x.shape[-2:]) < SSIM_WINDOW:
+        raise ValueError(f"ssim: images must be at least {SSIM_WINDOW} x {SSIM_WINDOW}, got {list(x.shape[-2:])}")
+    x, y = x.double(), y.double()
+    channels = x.shape[1]
+    g = gaussian_window()
+    window = (g[:, None] * g[None, :]).expand(channels, 1, SSIM_WINDOW, SSIM_WINDOW).contiguous()
+
+    def blur(a: torch.Tensor) -> torch.Tensor:
+        return torch.nn.functional.conv2d(a, window, groups=channels)
+
+    c1, c2 = (SSIM_K1 * data_range) ** 2, (SSIM_K2 * data_range) ** 2
+    mu_x, mu_y = blur(x), blur(y)
+    # E[xy] - E[x]E[y] in float64: the cancellation costs ~1e-16 relative, far below C2.
+    var_x = blur(x * x) - mu_x * mu_x
+    var_y = blur(y * y) - mu_y * mu_y
+    cov = blur(x * y) - mu_x * mu_y
+    index = ((2 * mu_x * mu_y + c1) * (2 * cov + c2)) / ((mu_x * mu_x + mu_y * mu_y + c1) * (var_x + var_y + c2))
+    return index.mean(dim=(1, 2, 3))
