@@ -26,6 +26,7 @@ sys.path.insert(0, str(ROOT))
 from ltcrender.exact import render_point_light  # noqa: E402
 from ltcrender.render import render  # noqa: E402
 from reconstruct import load_model, procedural  # noqa: E402
+from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
 from reconstruct.metrics import image_rmse, map_rmse  # noqa: E402
 
 # Novel point lights for re-rendering (world positions, unit radiant intensity scaled below).
@@ -49,13 +50,13 @@ def main() -> None:
     if cache.exists():
         exact = torch.load(cache, weights_only=True)
     else:
-        exact = torch.cat([render(maps[i:i + 1], model.pattern, model.setup, method="exact") for i in range(len(maps))])
+        exact = render_images(maps, model.pattern, model.setup, "exact")
         cache.parent.mkdir(parents=True, exist_ok=True)
         torch.save(exact, cache)
     exact_seconds = time.perf_counter() - start
     online = render(maps, model.pattern, model.setup)
-    pred_exact = torch.cat([model.predict(exact[i:i + 8]) for i in range(0, len(exact), 8)])
-    pred_online = torch.cat([model.predict(online[i:i + 8]) for i in range(0, len(online), 8)])
+    pred_exact = predict_batched(model, exact)
+    pred_online = predict_batched(model, online)
     rows = []
     for name, pred in (("exact-rendered inputs", pred_exact), ("online (LTC) inputs", pred_online)):
         m = map_rmse(pred, maps)
