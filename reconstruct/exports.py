@@ -399,9 +399,10 @@ def _photo_panel(photo, outline, exposure: float | None, size: int) -> np.ndarra
         corners = np.asarray(outline, dtype=np.float64)
         if corners.shape != (4, 2) or not np.all(np.isfinite(corners)):
             raise InputError(f"crop_outline: expected 4 finite (x, y) pixel corners, got shape {corners.shape}")
-        # Photo pixel (x, y), pixel centres at integers -> panel pixel.
+        # Continuous photo coordinates (pixel k spans [k, k + 1), as reconstruct.photo's sample_quad)
+        # -> panel pixel indices.
         k = scale * fit_scale
-        pts = np.stack([(corners[:, 0] + 0.5) * k - 0.5 + x0, (corners[:, 1] + 0.5) * k - 0.5 + y0], 1)
+        pts = np.stack([corners[:, 0] * k + x0 - 0.5, corners[:, 1] * k + y0 - 0.5], 1)
         canvas = np.round(panel * 255).astype(np.uint8)
         cv2.polylines(canvas, [np.round(pts).astype(np.int32).reshape(-1, 1, 2)], True, (30, 255, 50), 1,
                       cv2.LINE_AA)
@@ -450,8 +451,11 @@ def write_outputs(
         photo: optional whole photograph, linear RGB (``[3, H, W]``/``[1, 3, H, W]`` tensor or
             ``[H, W, 3]`` array), shown as a thumbnail with its own exposure (``photo_exposure``,
             default its 99th percentile).
-        crop_outline: optional 4 ``(x, y)`` photo pixel coordinates of the crop's corners, in
-            the order crop (row 0, col 0), (row 0, col N), (row N, col N), (row N, col 0).
+        crop_outline: optional 4 ``(x, y)`` photo coordinates of the crop's corners (continuous:
+            pixel ``(col c, row r)`` spans ``[c, c + 1) x [r, r + 1)``, as
+            ``reconstruct.photo.sample_quad`` gives them), in the order crop (row 0, col 0),
+            (row 0, col N), (row N, col N), (row N, col 0): the sample's (-x, +y), (+x, +y),
+            (+x, -y), (-x, -y) corners. The first is marked with a dot.
         render_method: ``"ltc"`` or ``"exact"`` for ``rerender.png``.
         metadata: string attributes for ``maps.exr``.
         notes: extra lines for the summary's notes panel.

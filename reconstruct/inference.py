@@ -117,26 +117,30 @@ def blend_weights(starts: list[int], tile: int) -> list[np.ndarray]:
     return weights
 
 
-def predict_tiled(predict: TileFunction, image: torch.Tensor, tile: int,
-                  overlap: int | None = None) -> torch.Tensor:
+def predict_tiled(predict: TileFunction, image: torch.Tensor, tile: int, overlap: int | None = None,
+                  progress: Callable[[int, int], None] | None = None) -> torch.Tensor:
     """Run ``predict`` on overlapping ``tile x tile`` windows of ``image [1, 3, S, S]`` and blend.
 
     ``predict(image_tile [1, 3, t, t], positions [2, t, t]) -> [1, C, t, t]`` gets the window
     of ``position_grid(S, S)`` under its tile. Returns the blended ``[1, C, S, S]`` (no
     renormalisation: :func:`predict_maps` does that for normals). An image no larger than
-    ``tile`` is one call with the full grid.
+    ``tile`` is one call with the full grid. ``progress(done, total)`` is called after each tile.
     """
     if image.dim() != 4 or image.shape[0] != 1 or image.shape[2] != image.shape[3]:
         raise ValueError(f"image: expected a square [1, 3, S, S], got shape {tuple(image.shape)}")
     size = image.shape[-1]
     grid = position_grid(size, size, dtype=image.dtype)
     if size <= tile:
-        return predict(image, grid)
+        out = predict(image, grid)
+        if progress:
+            progress(1, 1)
+        return out
     overlap = round(DEFAULT_OVERLAP_FRACTION * tile) if overlap is None else overlap
     starts = tile_starts(size, tile, overlap)
     weights = blend_weights(starts, tile)
     out: torch.Tensor | None = None
     total = torch.zeros(size, size, dtype=torch.float64)
+    done = 0
     for top, wy in zip(starts, weights, strict=True):
         for left, wx in zip(starts, weights, strict=True):
             window = (slice(top, top + tile), slice(left, left + tile))
@@ -146,6 +150,9 @@ def predict_tiled(predict: TileFunction, image: torch.Tensor, tile: int,
                 out = torch.zeros(1, maps.shape[1], size, size, dtype=torch.float64)
             out[..., window[0], window[1]] += maps.double() * w2
             total[window] += w2
+            done += 1
+            if progress:
+                progress(done, len(starts) ** 2)
     assert out is not None
     # The weights are a partition of unity already; dividing removes the rounding residue.
     return (out / total).to(image.dtype)
@@ -168,13 +175,14 @@ def _check_crop(image: torch.Tensor) -> torch.Tensor:
 
 
 @torch.no_grad()
-def predict_maps(model, image: torch.Tensor, size: int | None = None, *,
-                 overlap: int | None = None) -> torch.Tensor:
+def predict_maps(model, image: torch.Tensor, size: int | None = None, *, overlap: int | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> torch.Tensor:
     """SVBRDF ``[1, 10, size, size]`` of a rectified linear-radiance crop ``image [1, 3, N, N]``.
 
     ``size`` None (or at most the training size ``T = model.info['size']``) gives one pass
     at ``T``; a larger ``size`` tiles the crop, resampled to ``size``, with ``T x T`` tiles
     overlapping by ``overlap`` pixels (default ``T / 4``; see the module doc).
+    ``progress(tiles_done, tiles_total)`` is called after each network pass.
     """
     image = _check_crop(image)
     t = training_size(model)
@@ -187,7 +195,7 @@ def predict_maps(model, image: torch.Tensor, size: int | None = None, *,
     def run(tile_image: torch.Tensor, positions: torch.Tensor) -> torch.Tensor:
         return net(tile_image, positions=positions)
 
-    maps = predict_tiled(run, resample_area(image, size), t, overlap)
+    maps = predict_tiled(run, resample_area(image, size), t, overlap, progress)
     normal = maps[:, NORMAL]
     maps[:, NORMAL] = normal / normal.norm(dim=1, keepdim=True).clamp_min(1e-8)
     return maps.contiguous()

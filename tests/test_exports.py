@@ -54,7 +54,7 @@ def written(tmp_path_factory, model, material):
     out = tmp_path_factory.mktemp("run") / "out"
     crop = ltcrender.render(material, model.pattern, model.setup)
     photo = torch.nn.functional.pad(crop[0], (10, 30, 5, 15))
-    outline = [(10, 5), (10 + SIZE - 1, 5), (10 + SIZE - 1, 5 + SIZE - 1), (10, 5 + SIZE - 1)]
+    outline = [(10, 5), (10 + SIZE, 5), (10 + SIZE, 5 + SIZE), (10, 5 + SIZE)]
     paths = write_outputs(out, material, crop, model, photo=photo, crop_outline=outline,
                           metadata={"svbrdf:source": "test"})
     return out, paths, crop

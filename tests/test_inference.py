@@ -134,7 +134,9 @@ def test_tiling_an_image_of_the_training_size_is_a_single_pass():
 def test_tiled_prediction_is_a_valid_svbrdf_and_uses_whole_sample_positions():
     model = tiny_model(size=32)
     image = crop(96, seed=1)
-    maps = predict_maps(model, image, size=96)
+    calls = []
+    maps = predict_maps(model, image, size=96, progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(k, 16) for k in range(1, 17)]  # 4 x 4 tiles of 32 with >= 8 overlap
     assert maps.shape == (1, 10, 96, 96)
     assert torch.isfinite(maps).all()
     torch.testing.assert_close(maps[:, NORMAL].norm(dim=1), torch.ones(1, 96, 96), atol=1e-5, rtol=0)
