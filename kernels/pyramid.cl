@@ -1,64 +1,102 @@
-/* Building the filtered pattern pyramid and its adjoint (see pyramid.h). */
+/* Building the filtered pattern pyramid and its adjoint (see pyramid.h). Each kernel runs one
+ * work-item per (channel, row) of the level it writes, looping along the row. */
 #include "pyramid.h"
 
-/* Normalisation of the taps of output index o along an axis of `size` input texels. */
+/* Normalisation of the taps of output index o (0 <= o < (size + 1) / 2) along an axis of `size`
+ * input texels: the sum of the taps 2o - 1 .. 2o + 2 that fall inside 0 .. size - 1 (2o always
+ * does). Sums of eighths: exact in any order. */
 inline real tap_norm(int o, int size)
 {
-    real total = 0;
-    for (int t = 0; t < 4; ++t) {
-        int x = 2 * o - 1 + t;
-        total += (x >= 0 && x < size) ? pyramid_tap(t) : (real)0;
-    }
-    return total;
+    return (real)1 - (o == 0 ? (real)0.125 : (real)0) - (2 * o + 1 >= size ? (real)0.375 : (real)0) -
+           (2 * o + 2 >= size ? (real)0.125 : (real)0);
 }
 
-/* Level k+1 (dst) from level k (src), one work-item per (channel, row, column) of dst. */
+/* Level k+1 (dst) from level k (src). */
 __kernel void pyramid_down(__global real *pyr, __global const int *levels, int k)
 {
     Level src = get_level(levels, k), dst = get_level(levels, k + 1);
     int g = get_global_id(0);
-    int plane = dst.width * dst.height;
-    if (g >= 3 * plane)
+    if (g >= 3 * dst.height)
         return;
-    int c = g / plane, i = (g % plane) / dst.width, j = g % dst.width;
-    real acc = 0;
-    for (int a = 0; a < 4; ++a) {
-        int y = 2 * i - 1 + a;
-        if (y < 0 || y >= src.height)
-            continue;
-        for (int b = 0; b < 4; ++b) {
-            int x = 2 * j - 1 + b;
-            if (x < 0 || x >= src.width)
+    int c = g / dst.height, i = g - c * dst.height;
+    __global const real *s = pyr + src.offset + (size_t)c * src.height * src.width;
+    __global real *out = pyr + dst.offset + (size_t)(c * dst.height + i) * dst.width;
+    real ni = tap_norm(i, src.height);
+    for (int j = 0; j < dst.width; ++j) {
+        real acc = 0;
+        for (int a = 0; a < 4; ++a) {
+            int y = 2 * i - 1 + a;
+            if (y < 0 || y >= src.height)
                 continue;
-            acc += pyramid_tap(a) * pyramid_tap(b) * pyr[src.offset + (c * src.height + y) * src.width + x];
+            for (int b = 0; b < 4; ++b) {
+                int x = 2 * j - 1 + b;
+                if (x < 0 || x >= src.width)
+                    continue;
+                acc += pyramid_tap(a) * pyramid_tap(b) * s[y * src.width + x];
+            }
         }
+        out[j] = acc / (ni * tap_norm(j, src.width));
     }
-    pyr[dst.offset + g] = acc / (tap_norm(i, src.height) * tap_norm(j, src.width));
 }
 
-/* Adjoint of pyramid_down, as a gather: grad[k] += d level(k+1) / d level(k) applied to
- * grad[k+1]. One work-item per (channel, row, column) of level k. */
-__kernel void pyramid_down_adjoint(__global real *grad, __global const int *levels, int k)
+/* The adjoint of pyramid_down at texel (c, y, x) of level k (src): the sum over the texels of level
+ * k+1 (dst) whose taps cover it of their tap weight times grad[k+1]. Texel y is tap a = y - (2 i - 1)
+ * (0..3) of exactly the rows i = (y + 1) / 2 - 1 and that + 1 (those inside the level), and
+ * likewise for columns. */
+inline real adjoint_gather(__global const real *grad, Level src, Level dst, int c, int y, int x)
 {
-    Level src = get_level(levels, k), dst = get_level(levels, k + 1);
-    int g = get_global_id(0);
-    int plane = src.width * src.height;
-    if (g >= 3 * plane)
-        return;
-    int c = g / plane, y = (g % plane) / src.width, x = g % src.width;
     real acc = 0;
-    for (int i = (y >> 1) - 1; i <= (y >> 1) + 1; ++i) {
-        int a = y - (2 * i - 1);
-        if (i < 0 || i >= dst.height || a < 0 || a > 3)
+    int i0 = ((y + 1) >> 1) - 1, j0 = ((x + 1) >> 1) - 1;
+    for (int i = i0; i <= i0 + 1; ++i) {
+        if (i < 0 || i >= dst.height)
             continue;
+        int a = y - (2 * i - 1);
         real ni = tap_norm(i, src.height);
-        for (int j = (x >> 1) - 1; j <= (x >> 1) + 1; ++j) {
-            int b = x - (2 * j - 1);
-            if (j < 0 || j >= dst.width || b < 0 || b > 3)
+        for (int j = j0; j <= j0 + 1; ++j) {
+            if (j < 0 || j >= dst.width)
                 continue;
+            int b = x - (2 * j - 1);
             acc += pyramid_tap(a) * pyramid_tap(b) / (ni * tap_norm(j, src.width)) *
                    grad[dst.offset + (c * dst.height + i) * dst.width + j];
         }
     }
-    grad[src.offset + g] += acc;
+    return acc;
+}
+
+/* Adjoint of pyramid_down, as a gather: grad[k] += d level(k+1) / d level(k) applied to
+ * grad[k+1]. */
+__kernel void pyramid_down_adjoint(__global real *grad, __global const int *levels, int k)
+{
+    Level src = get_level(levels, k), dst = get_level(levels, k + 1);
+    int g = get_global_id(0);
+    if (g >= 3 * src.height)
+        return;
+    int c = g / src.height, y = g - c * src.height;
+    __global real *row = grad + src.offset + (size_t)(c * src.height + y) * src.width;
+    for (int x = 0; x < src.width; ++x)
+        row[x] += adjoint_gather(grad, src, dst, c, y, x);
+}
+
+/* The backward pass's last step for level k (run from the coarsest level down): grad[k] = the sum
+ * of the n_parts pyramid-shaped buffers of partial (in part order) at level k, plus (below the
+ * coarsest level) the adjoint of pyramid_down applied to grad[k+1]. */
+__kernel void pyramid_adjoint_parts(__global real *grad, __global const real *partial, int n_parts,
+                                    int pyramid_size, __global const int *levels, int n_levels, int k)
+{
+    Level src = get_level(levels, k);
+    int g = get_global_id(0);
+    if (g >= 3 * src.height)
+        return;
+    int c = g / src.height, y = g - c * src.height;
+    size_t start = src.offset + (size_t)(c * src.height + y) * src.width;
+    int finer = k + 1 < n_levels;
+    Level dst = get_level(levels, finer ? k + 1 : k);
+    for (int x = 0; x < src.width; ++x) {
+        real acc = 0;
+        for (int part = 0; part < n_parts; ++part)
+            acc += partial[(size_t)part * pyramid_size + start + x];
+        if (finer)
+            acc += adjoint_gather(grad, src, dst, c, y, x);
+        grad[start + x] = acc;
+    }
 }

@@ -8,7 +8,7 @@
  * A pyramid is one buffer of levels [3, H_k, W_k] back to back; `level` describes one. */
 #ifndef PYRAMID_H
 #define PYRAMID_H
-#include "common.h"
+#include "vec3.h"
 
 #define PYRAMID_MAX_LEVELS 16
 
@@ -25,52 +25,42 @@ inline Level get_level(__global const int *levels, int k)
 /* Weight of tap t (0..3) of the decimation filter. */
 inline real pyramid_tap(int t) { return (t == 0 || t == 3) ? (real)0.125 : (real)0.375; }
 
-/* Bilinear taps of (u, v) in [0,1]^2 at a level: 4 texel indices (channel 0) and weights. */
-inline void bilinear_taps(Level l, real u, real v, int *index, real *weight)
+/* (width, height, offset) of level k (per lane for the vector version). */
+inline void level_of(__global const int *levels, int k, int *width, int *height, int *offset)
 {
-    real x = clamp(u, (real)0, (real)1) * (real)l.width - (real)0.5;
-    real y = clamp(v, (real)0, (real)1) * (real)l.height - (real)0.5;
-    real fx = floor(x), fy = floor(y);
-    real tx = x - fx, ty = y - fy;
-    int x0 = clamp((int)fx, 0, l.width - 1), x1 = clamp((int)fx + 1, 0, l.width - 1);
-    int y0 = clamp((int)fy, 0, l.height - 1), y1 = clamp((int)fy + 1, 0, l.height - 1);
-    index[0] = l.offset + y0 * l.width + x0;
-    index[1] = l.offset + y0 * l.width + x1;
-    index[2] = l.offset + y1 * l.width + x0;
-    index[3] = l.offset + y1 * l.width + x1;
-    weight[0] = ((real)1 - tx) * ((real)1 - ty);
-    weight[1] = tx * ((real)1 - ty);
-    weight[2] = ((real)1 - tx) * ty;
-    weight[3] = tx * ty;
+    *width = levels[3 * k];
+    *height = levels[3 * k + 1];
+    *offset = levels[3 * k + 2];
 }
 
-/* The two levels of a trilinear fetch at level of detail lod, and their blend weights. */
-inline void trilinear_levels(real lod, int n_levels, int *k0, int *k1, real *w1)
+#define T real
+#define I int
+#define FN(name) name
+#include "pyramid_taps_terms.h"
+#undef T
+#undef I
+#undef FN
+
+#ifdef BRDF_VECTOR_WIDTH
+inline void level_of_v(__global const int *levels, intv k, intv *width, intv *height, intv *offset)
 {
-    real l = clamp(lod, (real)0, (real)(n_levels - 1));
-    *k0 = min((int)floor(l), n_levels - 1);
-    *k1 = min(*k0 + 1, n_levels - 1);
-    *w1 = l - (real)(*k0);
+    int ks[BRDF_VECTOR_WIDTH], w[BRDF_VECTOR_WIDTH], h[BRDF_VECTOR_WIDTH], o[BRDF_VECTOR_WIDTH];
+    vstorev(k, 0, ks);
+    for (int l = 0; l < BRDF_VECTOR_WIDTH; ++l)
+        level_of(levels, ks[l], &w[l], &h[l], &o[l]);
+    *width = vloadv(0, w);
+    *height = vloadv(0, h);
+    *offset = vloadv(0, o);
 }
 
-/* The 8 taps of a trilinear fetch (4 bilinear taps on each of two levels): channel-0 indices,
- * weights, and each tap's channel stride (its level's plane size). */
-inline void trilinear_taps(__global const int *levels, int n_levels, real u, real v, real lod, int *index,
-                           real *weight, int *plane)
-{
-    int k0, k1;
-    real w1;
-    trilinear_levels(lod, n_levels, &k0, &k1, &w1);
-    for (int s = 0; s < 2; ++s) {
-        Level l = get_level(levels, s ? k1 : k0);
-        real wl = s ? w1 : (real)1 - w1;
-        bilinear_taps(l, u, v, index + 4 * s, weight + 4 * s);
-        for (int t = 4 * s; t < 4 * s + 4; ++t) {
-            weight[t] *= wl;
-            plane[t] = l.width * l.height;
-        }
-    }
-}
+#define T realv
+#define I intv
+#define FN(name) name##_v
+#include "pyramid_taps_terms.h"
+#undef T
+#undef I
+#undef FN
+#endif
 
 /* Trilinear fetch of the RGB pattern pyramid. */
 inline real3 pyramid_fetch(__global const real *pyr, __global const int *levels, int n_levels,
@@ -84,5 +74,31 @@ inline real3 pyramid_fetch(__global const real *pyr, __global const int *levels,
         out += weight[t] * (real3)(pyr[index[t]], pyr[index[t] + plane[t]], pyr[index[t] + 2 * plane[t]]);
     return out;
 }
+
+#ifdef BRDF_VECTOR_WIDTH
+/* Trilinear fetches at BRDF_VECTOR_WIDTH (u, v, lod), one per lane: the taps in SIMD, the texel
+ * loads (gathers) lane by lane; sums in the order of pyramid_fetch. rgb[3]: the colours. */
+inline void pyramid_fetch_v(__global const real *pyr, __global const int *levels, int n_levels, realv u,
+                            realv v, realv lod, realv *rgb)
+{
+    intv index[8], plane[8];
+    realv weight[8];
+    trilinear_taps_v(levels, n_levels, u, v, lod, index, weight, plane);
+    rgb[0] = rgb[1] = rgb[2] = (realv)0;
+    for (int t = 0; t < 8; ++t) {
+        int idx[BRDF_VECTOR_WIDTH], pl[BRDF_VECTOR_WIDTH];
+        real tex[3][BRDF_VECTOR_WIDTH];
+        vstorev(index[t], 0, idx);
+        vstorev(plane[t], 0, pl);
+        for (int l = 0; l < BRDF_VECTOR_WIDTH; ++l) {
+            tex[0][l] = pyr[idx[l]];
+            tex[1][l] = pyr[idx[l] + pl[l]];
+            tex[2][l] = pyr[idx[l] + 2 * pl[l]];
+        }
+        for (int c = 0; c < 3; ++c)
+            rgb[c] += weight[t] * vloadv(0, tex[c]);
+    }
+}
+#endif
 
 #endif

@@ -18,6 +18,10 @@ from .tables import LTCTable
 
 FETCHES = {"paper": 0, "original": 1}
 RECORD_STRIDE = 12  # kernels/ltc_render.cl
+# Pixels per work-item of the forward kernel, one per SIMD lane (BRDF_VECTOR_WIDTH of
+# kernels/ltc_render.cl), and its work-group size (global sizes are padded to a multiple of it).
+LANES = 8
+RENDER_LOCAL_SIZE = 16
 SCENE_STRIDE = 21
 # Eq. 6's constants: Delta = sigmoid(2 (a cos theta + b)). benchmarks/calibrate_ltc.py finds the
 # objective flat in (a, b) on its 10 training materials (best a = 6, b = -2, 1.21 % vs 1.27 % here),
@@ -84,11 +88,11 @@ def scene_params(setup: CaptureSetup, opts: LTCOptions) -> np.ndarray:
 def _kernels(precision: str) -> dict:
     import pyopencl as cl
 
-    names = {"pyramid.cl": ("pyramid_down", "pyramid_down_adjoint"),
-             "ltc_render.cl": ("ltc_render", "fetch_backward_parts", "reduce_parts")}
+    names = {"pyramid.cl": ((), ("pyramid_down", "pyramid_down_adjoint", "pyramid_adjoint_parts")),
+             "ltc_render.cl": ((("BRDF_VECTOR_WIDTH", str(LANES)),), ("ltc_render", "fetch_backward_parts"))}
     out = {}
-    for file, kernels in names.items():
-        program = runtime.get_program(file, precision)
+    for file, (defines, kernels) in names.items():
+        program = runtime.get_program(file, precision, defines)
         out.update({k: cl.Kernel(program, k) for k in kernels})
     return out
 
@@ -107,6 +111,7 @@ class ForwardState:
     layout: np.ndarray
     batch: int
     plane: int
+    plane_pad: int  # each image's pixels padded to a multiple of LANES (the records' layout)
     pattern_shape: tuple[int, int, int]
     opts: LTCOptions
 
@@ -124,7 +129,7 @@ def build_pyramid(pattern: np.ndarray, precision: str = "float") -> tuple[object
     k = _kernels(precision)
     for level in range(len(layout) - 1):
         w, h, _ = layout[level + 1]
-        _launch(k["pyramid_down"], 3 * int(w) * int(h), pyr, levels, np.int32(level))
+        _launch(k["pyramid_down"], 3 * int(h), pyr, levels, np.int32(level))  # one work-item per row
     return pyr, levels, layout
 
 
@@ -145,15 +150,16 @@ def forward(svbrdf: np.ndarray, pattern: np.ndarray, setup: CaptureSetup, table:
     maps = np.ascontiguousarray(svbrdf, real)
     image = np.empty((b, 3, h, w), real)
     image_buf = runtime.empty_device(image.nbytes)
-    records = runtime.empty_device(b * h * w * RECORD_STRIDE * real.itemsize)
-    _launch(_kernels(opts.precision)["ltc_render"], b * h * w,
-            runtime.to_device(maps), np.int32(b), np.int32(h), np.int32(w), pyr, levels,
+    plane_pad = -(-h * w // LANES) * LANES
+    records = runtime.empty_device(b * plane_pad * RECORD_STRIDE * real.itemsize)
+    _launch(_kernels(opts.precision)["ltc_render"], b * plane_pad // LANES,
+            runtime.to_device(maps), np.int32(b), np.int32(h), np.int32(w), np.int32(plane_pad), pyr, levels,
             np.int32(len(layout)), np.int32(max(pattern.shape[1:])),
             runtime.to_device(table.packed().astype(real)), np.int32(table.size),
             runtime.to_device(scene_params(setup, opts).astype(real)), np.int32(FETCHES[opts.fetch]),
-            image_buf, records)
+            image_buf, records, local=RENDER_LOCAL_SIZE)
     runtime.from_device(image_buf, image)
-    return image, ForwardState(records, levels, layout, b, h * w, tuple(pattern.shape), opts)
+    return image, ForwardState(records, levels, layout, b, h * w, plane_pad, tuple(pattern.shape), opts)
 
 
 def backward(state: ForwardState, grad_image: np.ndarray) -> np.ndarray:
@@ -168,14 +174,12 @@ def backward(state: ForwardState, grad_image: np.ndarray) -> np.ndarray:
     partial = runtime.empty_device(parts * size * real.itemsize)
     grad = runtime.empty_device(size * real.itemsize)
     _launch(k["fetch_backward_parts"], parts, runtime.to_device(np.ascontiguousarray(grad_image, real)),
-            state.records, np.int32(state.batch), np.int32(state.plane), state.levels, np.int32(len(layout)),
-            np.int32(size), np.int32(opts.diffuse_gradient), np.int32(parts), partial,
+            state.records, np.int32(state.batch), np.int32(state.plane), np.int32(state.plane_pad), state.levels,
+            np.int32(len(layout)), np.int32(size), np.int32(opts.diffuse_gradient), np.int32(parts), partial,
             local=1)  # one part per work-group, so that parts run on different cores
-    _launch(k["reduce_parts"], size, partial, np.int32(size), np.int32(parts), grad)
-    for level in range(len(layout) - 2, -1, -1):  # from the coarsest level down to the pattern
+    for level in range(len(layout) - 1, -1, -1):  # from the coarsest level down to the pattern
         w, h, _ = layout[level]
-        _launch(k["pyramid_down_adjoint"], 3 * int(w) * int(h), grad, state.levels, np.int32(level))
-    out = np.empty(size, real)
-    runtime.from_device(grad, out)
+        _launch(k["pyramid_adjoint_parts"], 3 * int(h), grad, partial, np.int32(parts), np.int32(size),
+                state.levels, np.int32(len(layout)), np.int32(level))
     _, hp, wp = state.pattern_shape
-    return out[: 3 * hp * wp].reshape(3, hp, wp)
+    return runtime.from_device(grad, np.empty((3, hp, wp), real))  # level 0 leads the buffer

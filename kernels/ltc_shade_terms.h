@@ -1,0 +1,93 @@
+/* The per-pixel maths of the LTC renderer (ltc_render.cl), written once for an arithmetic type
+ * (vec3.h: T, V3, M, FN; the kernel includes it for realv, one pixel per SIMD lane). No include
+ * guard. Every choice is a selection, so that lanes never branch apart. */
+
+/* The shading frame of unit normal n with the view direction v in its xz-plane (x >= 0), as
+ * common.h's to_view_frame builds it: x and y axes (the z axis is n). */
+inline void FN(view_frame)(V3 n, V3 v, V3 *x_axis, V3 *y_axis)
+{
+    V3 t = FN(v3_sub)(v, FN(v3_scale)(n, FN(v3_dot)(n, v)));
+    T len = FN(v3_length)(t);
+    /* view along the normal: any tangent works, the lobe is isotropic */
+    V3 a = FN(v3_select)(fabs(n.x) < (real)0.9, FN(v3_make)((T)1, (T)0, (T)0), FN(v3_make)((T)0, (T)1, (T)0));
+    *x_axis = FN(v3_select)(len > (real)1e-6, FN(v3_div)(t, len), FN(v3_normalize)(FN(v3_cross)(a, n)));
+    *y_axis = FN(v3_cross)(n, *x_axis);
+}
+
+/* Texture coordinates (u along e1 = q1 - q0, v along e2 = q3 - q0) of a point p of the
+ * quad's plane, through *u and *v. */
+inline void FN(plane_uv)(const V3 *q, V3 p, T *u, T *v)
+{
+    V3 e1 = FN(v3_sub)(q[1], q[0]), e2 = FN(v3_sub)(q[3], q[0]), d = FN(v3_sub)(p, q[0]);
+    T a = FN(v3_dot)(e1, e1), b = FN(v3_dot)(e1, e2), c = FN(v3_dot)(e2, e2);
+    T r1 = FN(v3_dot)(d, e1), r2 = FN(v3_dot)(d, e2);
+    T det = a * c - b * b;
+    *u = (c * r1 - b * r2) / det;
+    *v = (a * r2 - b * r1) / det;
+}
+
+/* Weight of Eq. 4 (up to the common normalisation) of a point p on the light plane with unit
+ * normal np: C(w) |np . w| / d^2 with w = p / |p|, C the clamped cosine about +z. */
+inline T FN(fetch_weight)(V3 p, V3 np)
+{
+    T d2 = FN(v3_dot)(p, p);
+    return fmax(p.z, (T)0) * fabs(FN(v3_dot)(np, p)) / (d2 * d2);
+}
+
+/* Where to fetch the filtered pattern for the (transformed) quad q: (u, v, lod) through *fu,
+ * *fv, *flod. mode (FETCH_PAPER or FETCH_ORIGINAL) is the same for every lane. */
+inline void FN(fetch_point)(const V3 *q, int mode, int n_levels, int texels, real lod_scale, real bias_max,
+                            T *fu, T *fv, T *flod)
+{
+    V3 e1 = FN(v3_sub)(q[1], q[0]), e2 = FN(v3_sub)(q[3], q[0]);
+    V3 nrm = FN(v3_cross)(e1, e2);
+    T area = FN(v3_length)(nrm);
+    V3 np = FN(v3_div)(nrm, area);
+    T plane_dist = fabs(FN(v3_dot)(np, q[0]));
+    real lod_max = (real)(n_levels - 1);
+    /* the filter footprint: the cosine lobe's spread on the light plane ~ its distance, in units
+     * of the light's size */
+    T lod = clamp(log2(fmax(lod_scale * plane_dist / sqrt(area) * (real)texels, (T)1)), (T)0, (T)lod_max);
+    V3 foot = FN(v3_scale)(np, FN(v3_dot)(np, q[0])); /* orthogonal projection of the shading point */
+    if (mode == FETCH_ORIGINAL) {
+        T u, v;
+        FN(plane_uv)(q, foot, &u, &v);
+        *fu = clamp(u, (T)0, (T)1);
+        *fv = clamp(v, (T)0, (T)1);
+        *flod = lod;
+        return;
+    }
+    /* p_it: the clamped cosine's average direction (+z in LTC space) met with the light plane;
+     * a plane the axis does not meet in front of the point falls back to the foot point */
+    T den = np.z;
+    T hit = FN(v3_dot)(np, q[0]) / den;
+    V3 p_it = FN(v3_select)(fabs(den) > REAL_EPS && hit > (real)0, FN(v3_make)((T)0, (T)0, hit), foot);
+    T u_it, v_it;
+    FN(plane_uv)(q, p_it, &u_it, &v_it);
+    T u5 = clamp(u_it, (T)0, (T)1), v5 = clamp(v_it, (T)0, (T)1);
+    V3 p5 = FN(v3_add)(FN(v3_add)(q[0], FN(v3_scale)(e1, u5)), FN(v3_scale)(e2, v5));
+    T best = FN(fetch_weight)(p5, np);
+    T u = u5, v = v5;
+    M chose_p5 = (M)-1; /* true */
+    for (int k = 0; k < 4; ++k) {
+        T w = FN(fetch_weight)(q[k], np);
+        M larger = w > best * ((real)1 + FETCH_TIE);
+        best = larger ? w : best;
+        u = larger ? (T)(k == 1 || k == 2) : u;
+        v = larger ? (T)(k >= 2) : v;
+        chose_p5 = larger ? (M)0 : chose_p5;
+    }
+    /* Eq. 5: widen the filter with the distance the clamp moved p_it */
+    T du = u_it - u5, dv = v_it - v5;
+    T dist = sqrt(du * du + dv * dv);
+    T bias = dist * lod_max / (bias_max * fmax(lod, (T)1e-3)) * (lod_max - lod);
+    *fu = u;
+    *fv = v;
+    *flod = chose_p5 ? fmin(lod + bias, (T)lod_max) : lod;
+}
+
+/* Eq. 6: Delta = e^x / (e^x + e^-x), x = a cos theta + b. */
+inline T FN(grazing_correction)(T cos_theta, real a, real b)
+{
+    return (real)1 / ((real)1 + exp((real)-2 * (a * cos_theta + b)));
+}

@@ -1,0 +1,63 @@
+/* The clamped-cosine polygon integral of a quad clipped to the horizon, written once and included
+ * by polygon.h for each arithmetic type (vec3.h: T, V3, M, FN). No include guard.
+ *
+ * Branch-free, so that SIMD lanes with different clipping cases run together: the boundary of the
+ * quad's part above the horizon (z >= 0) is each of the four edges clipped to z >= 0 (an edge
+ * entirely below shrinks to a point and contributes zero) plus, where the quad crosses the
+ * horizon, the arc along the horizon from the point where the boundary leaves the upper
+ * half-space to the point where it comes back. These are the edges of the Sutherland-Hodgman
+ * polygon (3, 4 or 5 vertices), so the sum is the same; its terms are added in a fixed order
+ * (edges 0..3, then the horizon arc). */
+
+/* Integral over the great-circle arc a -> b of the edge term, as a vector:
+ * theta * normalize(b x a) (b x a so that counter-clockwise polygons seen from the origin
+ * come out positive). a, b unit; zero for a == b. */
+inline V3 FN(edge_integral)(V3 a, V3 b)
+{
+    V3 c = FN(v3_cross)(b, a);
+    T s = FN(v3_length)(c);
+    T theta = atan2(s, FN(v3_dot)(a, b));
+    /* theta / sin(theta) -> 1 as the edge shrinks */
+    return FN(v3_scale)(c, s > REAL_EPS ? theta / s : (T)1);
+}
+
+/* Form factor vector of the part of the quad q (shading point at the origin, normal +z, vertices
+ * need not be unit) above the horizon: its z component is the clamped-cosine integral (before
+ * the one-sided clamp), its direction the average direction of the cosine distribution; zero
+ * when the quad is entirely below the horizon. */
+inline V3 FN(quad_form_factor)(const V3 *q)
+{
+    M in[4];
+    V3 u[4];
+    for (int i = 0; i < 4; ++i) {
+        in[i] = q[i].z >= (real)0;
+        u[i] = FN(v3_normalize)(q[i]);
+    }
+    V3 zero = FN(v3_make)((T)0, (T)0, (T)0);
+    V3 f = zero;
+    /* where the boundary leaves and re-enters z >= 0 (the same point when it never does) */
+    V3 leave = FN(v3_make)((T)0, (T)0, (T)1), enter = leave;
+    for (int i = 0; i < 4; ++i) {
+        int j = (i + 1) & 3;
+        V3 a = q[i], b = q[j];
+        M crosses = in[i] != in[j];
+        T t = a.z / (crosses ? a.z - b.z : (T)1);
+        V3 p = FN(v3_add)(a, FN(v3_scale)(FN(v3_sub)(b, a), t));
+        p.z = (T)0;
+        V3 up = FN(v3_select)(crosses, FN(v3_normalize)(p), u[i]);
+        /* the edge clipped to z >= 0: a -> b, a -> p, p -> b or (below) the point p -> p */
+        f = FN(v3_add)(f, FN(edge_integral)(FN(v3_select)(in[i], u[i], up), FN(v3_select)(in[j], u[j], up)));
+        leave = FN(v3_select)(in[i] && !in[j], up, leave);
+        enter = FN(v3_select)(!in[i] && in[j], up, enter);
+    }
+    f = FN(v3_add)(f, FN(edge_integral)(leave, enter));
+    return FN(v3_div)(f, (T)TWO_PI_R);
+}
+
+/* Clamped-cosine integral of a quad, one-sided; the form factor vector through *ff. */
+inline T FN(quad_cosine_integral)(const V3 *q, V3 *ff)
+{
+    V3 f = FN(quad_form_factor)(q);
+    *ff = f;
+    return fmax(f.z, (T)0);
+}
