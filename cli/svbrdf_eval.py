@@ -12,6 +12,7 @@ EXAMPLE = """examples:
   svbrdf-eval procedural:8 --out runs/eval_shipped                 # 8 held-out procedural materials
   svbrdf-eval materials/ --out runs/eval --renderer ltc --size 128  # folders of maps and/or strip PNGs
   svbrdf-eval procedural:8 --perturb --out runs/perturb_shipped     # Fig. 5: error against perturbations
+  svbrdf-eval procedural:8 --perturb --renderer exact --out runs/p  # the same with exact-rendered inputs
   svbrdf-eval procedural:4 --perturb --tilt 0,5,10 --shift 0,0.05 --intensity 0,0.2 --out runs/p
 
 FOLDER is procedural:N, one material folder (normal.png diffuse.png roughness.png specular.png
@@ -45,8 +46,9 @@ def build_parser() -> Parser:
     p.add_argument("folder", metavar="FOLDER", help="materials: procedural:N, a folder, or a strip PNG")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--model", help="model file (default: the model shipped with the package)")
-    p.add_argument("--renderer", choices=RENDERERS, default="exact",
-                   help="renderer of the inputs and re-renders (default exact; ltc is much faster)")
+    p.add_argument("--renderer", choices=RENDERERS, default=None,
+                   help="renderer of the inputs (and re-renders): default exact for the evaluation, ltc for "
+                   "--perturb (the exact one costs minutes per glossy 128^2 material on 2 busy cores)")
     p.add_argument("--size", type=positive_int, help="map resolution (default: the model's training size)")
     p.add_argument("--limit", type=positive_int, help="evaluate only the first N materials")
     p.add_argument("--grid-rows", type=positive_int, default=16, help="materials drawn in grid.png (default 16)")
@@ -68,16 +70,18 @@ def main(argv: list[str] | None = None) -> int:
 
         out = evaluation.output_folder(args.out)  # fail before any long work
         model = load_model(args.model)
+        # the sweep measures sensitivity to the capture: many renders, so the online renderer by default
+        renderer = args.renderer or ("ltc" if args.perturb else "exact")
         size = args.size or int(model.info.get("size", 128))
         found = evaluation.find_materials(args.folder)[:args.limit]
         materials = [evaluation.Material(name, evaluation.load_one(source, size), source) for name, source in found]
-        sys.stderr.write(f"svbrdf-eval: {len(found)} material(s) at {size} x {size}, {args.renderer} renderer\n")
+        sys.stderr.write(f"svbrdf-eval: {len(found)} material(s) at {size} x {size}, {renderer} renderer\n")
         if args.perturb:
             values = {k: getattr(args, k) or evaluation.DEFAULT_PERTURB_VALUES[k] for k in ("tilt", "shift",
                                                                                             "intensity")}
             renders = len(materials) * len({(k, v) if v else 0 for k, vs in values.items() for v in vs})
             bar = Progress("perturbation sweep", renders, "renders", every=10.0)
-            sweep = evaluation.perturb_sweep(model, materials, args.renderer, values, args.seed,
+            sweep = evaluation.perturb_sweep(model, materials, renderer, values, args.seed,
                                              lambda done, total: bar.update(done))
             paths = evaluation.write_perturb(sweep, out)
             for r in sweep.rows:
@@ -86,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
                       f"specular {r['specular']:.4f})")
         else:
             bar = Progress("evaluation", 2 * len(materials), "renders", every=10.0)
-            ev = evaluation.evaluate(model, materials, args.renderer, lambda done, total: bar.update(done))
+            ev = evaluation.evaluate(model, materials, renderer, lambda done, total: bar.update(done))
             paths = evaluation.write_evaluation(ev, out, title=args.folder, max_rows=args.grid_rows)
             m = ev.mean
             print(f"mean over {len(ev.rows)} materials: map RMSE normal {m['normal']:.4f} diffuse {m['diffuse']:.4f} "

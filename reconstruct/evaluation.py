@@ -51,7 +51,7 @@ RENDERERS = ("exact", "ltc")
 MAP_NAMES = tuple(MAP_SLICES)
 RESULT_FIELDS = ("material", *MAP_NAMES, "average", "render_rmse", "render_rel", "ssim_render",
                  *(f"ssim_{n}" for n in MAP_NAMES))
-PERTURB_FIELDS = ("kind", "value", "unit", *MAP_NAMES, "average", "materials")
+PERTURB_FIELDS = ("kind", "value", "unit", *MAP_NAMES, "average", "materials", "renderer")
 PERTURB_KINDS = ("tilt", "shift", "intensity")
 PERTURB_UNITS = {"tilt": "degrees (sigma)", "shift": "fraction of l (sigma)",
                  "intensity": "relative bias (sigma)"}
@@ -326,7 +326,7 @@ def perturb_sweep(model: ReconstructionModel, materials: Sequence[Material], ren
         for v in vs:
             figures = errors[("zero", 0.0) if v == 0.0 else (kind, v)]
             sweep.rows.append({"kind": kind, "value": v, "unit": PERTURB_UNITS[kind], **figures,
-                               "materials": len(materials)})
+                               "materials": len(materials), "renderer": renderer})
     return sweep
 
 
@@ -479,7 +479,7 @@ def read_csv(path: str | os.PathLike) -> list[dict]:
         rows = list(csv.DictReader(f))
     for r in rows:
         for k, v in r.items():
-            if k not in ("material", "kind", "unit"):
+            if k not in ("material", "kind", "unit", "renderer"):
                 r[k] = float(v)
     return rows
 

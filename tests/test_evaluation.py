@@ -215,7 +215,7 @@ def test_perturb_cli_writes_csv_and_figure(setup_files, tmp_path):
     rows = evaluation.read_csv(tmp_path / "perturb.csv")
     assert [(r["kind"], r["value"]) for r in rows] == [("tilt", 0), ("tilt", 4), ("shift", 0), ("shift", 0.05),
                                                        ("intensity", 0), ("intensity", 0.2)]
-    assert all(r["materials"] == 1 for r in rows)
+    assert all(r["materials"] == 1 and r["renderer"] == "ltc" for r in rows)
     assert (tmp_path / "perturb.png").stat().st_size > 1000
 
 
