@@ -147,20 +147,23 @@ def _white_balance(options: RunOptions, picture: photo_mod.Photo, homography: np
 
 def run_photo(path: str | os.PathLike, out_dir: str | os.PathLike, model: ReconstructionModel,
               options: RunOptions, log: Callable[[str], None] = lambda _: None) -> RunResult:
-    """Photo at ``path`` -> maps and pictures in ``out_dir`` (module docstring)."""
+    """Photo at ``path`` -> maps and pictures in ``out_dir`` (module docstring).
+
+    ``log`` receives progress lines during long stages (tiled inference); errors raise
+    InputError before anything is logged or written.
+    """
     from .exports import write_outputs
     from .inference import predict_maps
 
     timings: dict[str, float] = {}
     notes: list[str] = []
+    setup = capture_setup(model, options)  # before any work: a wrong geometry needs no photo
+    model.check_setup(setup, force=options.force)
     t0 = time.perf_counter()
     picture = photo_mod.read_photo(path)
     timings["decode"] = time.perf_counter() - t0
-    log(f"read {picture.width}x{picture.height} photo in {timings['decode']:.2f} s")
 
     t0 = time.perf_counter()
-    setup = capture_setup(model, options)
-    model.check_setup(setup, force=options.force)
     homography = _find_sample(options, picture, setup, notes)
     quad = photo_mod.sample_quad(homography)
     gains = _white_balance(options, picture, homography)
@@ -180,10 +183,14 @@ def run_photo(path: str | os.PathLike, out_dir: str | os.PathLike, model: Recons
     crop = crop * scale
     if options.exposure == "auto":
         notes.append(f"auto exposure: input scaled by {scale:.4g}")
-    svbrdf = predict_maps(model, crop, size=size)
+    tiles = (lambda done, total: log(f"inference: tile {done}/{total}")) if size > train_size else None
+    svbrdf = predict_maps(model, crop, size=size, progress=tiles)
     timings["inference"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    files = write_outputs(out_dir, svbrdf, crop, model, photo=picture.linear, crop_outline=quad)
+    metadata = {"svbrdf_source_photo": os.path.basename(picture.path), "svbrdf_find_mode": options.mode,
+                "svbrdf_notes": "; ".join(notes)}
+    files = write_outputs(out_dir, svbrdf, crop, model, photo=picture.linear, crop_outline=quad,
+                          metadata=metadata, notes=notes)
     timings["writing"] = time.perf_counter() - t0
     return RunResult(svbrdf, crop, quad, timings, notes, [os.fspath(f) for f in files or []])

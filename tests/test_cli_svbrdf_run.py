@@ -1,0 +1,101 @@
+"""svbrdf-run's refusals: exit 2, one line on stderr naming the file and the problem, nothing written."""
+
+import subprocess
+import sys
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+
+def _write(path, pixels: np.ndarray, attributes: dict | None = None) -> None:
+    h, w, c = pixels.shape
+    spec = oiio.ImageSpec(w, h, c, oiio.UINT8)
+    for key, value in (attributes or {}).items():
+        spec.attribute(key, value)
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), spec)
+    out.write_image(pixels)
+    out.close()
+
+
+def _subprocess(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cli.svbrdf_run", *args], capture_output=True, text=True,
+                          timeout=120)
+
+
+_capture = None
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    """The command in this process (the model loads once); stderr as the subprocess would see it."""
+    from cli.svbrdf_run import main
+
+    _capture.readouterr()
+    try:
+        code = main(list(args))
+    except SystemExit as exc:  # argparse errors
+        code = exc.code
+    out, err = _capture.readouterr()
+    return subprocess.CompletedProcess(args, code, out, err)
+
+
+@pytest.fixture(autouse=True)
+def _use_capsys(capsys):
+    global _capture
+    _capture = capsys
+
+
+@pytest.fixture(scope="module")
+def photos(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("photos")
+    rng = np.random.default_rng(0)
+    good = folder / "good.jpg"
+    _write(good, rng.integers(0, 255, (300, 400, 3), dtype=np.uint8), {"Exif:FocalLengthIn35mmFilm": 24})
+    data = good.read_bytes()
+    (folder / "truncated.jpg").write_bytes(data[: len(data) // 3])
+    _write(folder / "grey.png", np.zeros((300, 400, 1), np.uint8))
+    _write(folder / "nofov.png", np.zeros((300, 400, 3), np.uint8))
+    (folder / "adir").mkdir()
+    return folder
+
+
+def _assert_refused(result: subprocess.CompletedProcess, *words: str) -> None:
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+@pytest.mark.parametrize("name,args,words", [
+    ("missing.jpg", [], ["missing.jpg", "no such file"]),
+    ("adir", [], ["adir", "directory"]),
+    ("truncated.jpg", [], ["truncated.jpg", "corrupt"]),
+    ("grey.png", [], ["grey.png", "one-channel"]),
+    ("nofov.png", [], ["nofov.png", "field of view"]),
+    ("good.jpg", ["--crop", "100,100,900,500"], ["outside", "400x300"]),
+    ("good.jpg", ["--crop", "100,100,50,500"], ["--crop"]),
+    ("good.jpg", ["--fov", "20"], ["outside"]),
+    ("good.jpg", ["--distance", "3"], ["geometry", "--force"]),
+    ("good.jpg", ["--white-balance", "frame"], ["--markers"]),
+    ("good.jpg", ["--model", "good.jpg"], ["good.jpg", "svbrdf-model"]),
+])
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(photos, tmp_path, name, args, words):
+    out = tmp_path / "out"
+    args = [a.replace("good.jpg", str(photos / "good.jpg")) for a in args]
+    _assert_refused(_run(str(photos / name), "--out", str(out), *args), *words)
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_bad_arguments_exit_2(photos, tmp_path):
+    for args in (["--fov", "200"], ["--exposure", "-1"], ["--crop", "1,2,3"], ["--size", "0"]):
+        _assert_refused(_run(str(photos / "good.jpg"), "--out", str(tmp_path / "o"), *args))
+    _assert_refused(_run(str(photos / "good.jpg")), "--out")
+
+
+def test_a_real_process_refuses_with_one_line(photos, tmp_path):
+    result = _subprocess(str(photos / "truncated.jpg"), "--out", str(tmp_path / "o"))
+    _assert_refused(result, "truncated.jpg")
+    assert not (tmp_path / "o").exists()
