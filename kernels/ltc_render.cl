@@ -162,26 +162,43 @@ __kernel void ltc_render(__global const real *svbrdf, int batch, int height, int
         vstorev(rec[k], 0, records + k * n_rec + r0);
 }
 
-/* Adds the gradient of one trilinear fetch, w_rgb = dL/d(fetched colour), to a pyramid-shaped
- * buffer. */
-inline void scatter_fetch(__global real *dst, __global const int *levels, int n_levels, real u, real v,
-                          real lod, real3 w_rgb)
+/* Adds the gradients of the trilinear fetches at (u, v, lod) of `valid` consecutive pixels (the
+ * first lanes), w_rgb[3] = dL/d(fetched colour), to a pyramid-shaped buffer: the taps in SIMD,
+ * then the additions pixel by pixel, each pixel's specular fetch (first) and diffuse fetch
+ * (where `diffuse`) before the next pixel's. */
+inline void scatter_fetches(__global real *dst, __global const int *levels, int n_levels, int valid,
+                            const realv *spec, const realv *spec_rgb, int diffuse, const realv *diff,
+                            const realv *diff_rgb)
 {
-    int index[8], plane[8];
-    real weight[8];
-    trilinear_taps(levels, n_levels, u, v, lod, index, weight, plane);
-    for (int t = 0; t < 8; ++t) {
-        dst[index[t]] += weight[t] * w_rgb.x;
-        dst[index[t] + plane[t]] += weight[t] * w_rgb.y;
-        dst[index[t] + 2 * plane[t]] += weight[t] * w_rgb.z;
+    int index[2][8][LANES], plane[2][8][LANES];
+    real add[2][8][3][LANES];
+    for (int f = 0; f < 1 + diffuse; ++f) {
+        const realv *at = f ? diff : spec, *rgb = f ? diff_rgb : spec_rgb;
+        intv idx[8], pl[8];
+        realv weight[8];
+        trilinear_taps_v(levels, n_levels, at[0], at[1], at[2], idx, weight, pl);
+        for (int t = 0; t < 8; ++t) {
+            vstorev(idx[t], 0, index[f][t]);
+            vstorev(pl[t], 0, plane[f][t]);
+            for (int c = 0; c < 3; ++c)
+                vstorev(weight[t] * rgb[c], 0, add[f][t][c]);
+        }
     }
+    for (int l = 0; l < valid; ++l)
+        for (int f = 0; f < 1 + diffuse; ++f)
+            for (int t = 0; t < 8; ++t) {
+                int i = index[f][t][l], p = plane[f][t][l];
+                dst[i] += add[f][t][0][l];
+                dst[i + p] += add[f][t][1][l];
+                dst[i + 2 * p] += add[f][t][2][l];
+            }
 }
 
 /* Backward of the fetches, deterministically: work-item `part` of n_parts owns a private
  * pyramid-sized buffer partial[part] and adds the fetch gradients of its own contiguous range of
- * pixels to it in pixel order; pyramid_adjoint_parts (pyramid.cl) then sums the buffers in part
- * order (a gather) and applies the pyramid's adjoint. No
- * atomics, so the result does not depend on scheduling. */
+ * blocks of LANES pixels (as the forward pass renders them) to it in pixel order;
+ * pyramid_adjoint_parts (pyramid.cl) then sums the buffers in part order (a gather) and applies
+ * the pyramid's adjoint. No atomics, so the result does not depend on scheduling. */
 __kernel void fetch_backward_parts(__global const real *grad_image, __global const real *records,
                                    int batch, int plane, int plane_pad, __global const int *levels,
                                    int n_levels, int pyramid_size, int diffuse_gradient, int n_parts,
@@ -193,20 +210,30 @@ __kernel void fetch_backward_parts(__global const real *grad_image, __global con
     __global real *dst = partial + (size_t)part * pyramid_size;
     for (int t = 0; t < pyramid_size; ++t)
         dst[t] = 0;
-    int pixels = batch * plane;
-    int chunk = (pixels + n_parts - 1) / n_parts;
-    int end = min(pixels, (part + 1) * chunk);
+    int blocks = plane_pad / LANES, total = batch * blocks;
+    int chunk = (total + n_parts - 1) / n_parts;
+    int end = min(total, (part + 1) * chunk);
     size_t n_rec = (size_t)batch * plane_pad;
+    real lane[LANES];
     for (int g = part * chunk; g < end; ++g) {
-        int b = g / plane, p = g - b * plane;
-        __global const real *gi = grad_image + (size_t)b * 3 * plane + p;
-        real3 grad = (real3)(gi[0], gi[plane], gi[2 * plane]);
-        __global const real *rec = records + (size_t)b * plane_pad + p;
-        real3 spec_w = (real3)(rec[6 * n_rec], rec[7 * n_rec], rec[8 * n_rec]);
-        scatter_fetch(dst, levels, n_levels, rec[0], rec[n_rec], rec[2 * n_rec], grad * spec_w);
-        if (diffuse_gradient) {
-            real3 diff_w = (real3)(rec[9 * n_rec], rec[10 * n_rec], rec[11 * n_rec]);
-            scatter_fetch(dst, levels, n_levels, rec[3 * n_rec], rec[4 * n_rec], rec[5 * n_rec], grad * diff_w);
+        int b = g / blocks, p0 = (g - b * blocks) * LANES;
+        int valid = min(LANES, plane - p0);
+        __global const real *gi = grad_image + (size_t)b * 3 * plane + p0;
+        __global const real *rec = records + (size_t)b * plane_pad + p0;
+        realv at[RECORD_STRIDE], grad, spec_rgb[3], diff_rgb[3];
+        for (int k = 0; k < RECORD_STRIDE; ++k)
+            at[k] = vloadv(0, rec + k * n_rec);
+        for (int c = 0; c < 3; ++c) {
+            if (valid == LANES) {
+                grad = vloadv(0, gi + c * plane);
+            } else {
+                for (int l = 0; l < LANES; ++l)
+                    lane[l] = gi[c * plane + min(l, valid - 1)];
+                grad = vloadv(0, lane);
+            }
+            spec_rgb[c] = grad * at[6 + c];
+            diff_rgb[c] = grad * at[9 + c];
         }
+        scatter_fetches(dst, levels, n_levels, valid, at, spec_rgb, diffuse_gradient, at + 3, diff_rgb);
     }
 }

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 
+import numpy as np
 import torch
 
 from . import ltc
@@ -39,6 +40,30 @@ class _LTCRender(torch.autograd.Function):
         return torch.from_numpy(grad), None, None, None, None
 
 
+def _as_numpy(t: torch.Tensor) -> np.ndarray | None:
+    """A CPU float tensor's array (no copy), else None."""
+    if t.device.type != "cpu" or t.dtype not in (torch.float32, torch.float64):
+        return None
+    return t.detach().numpy()
+
+
+def _svbrdf_surely_valid(svbrdf: torch.Tensor) -> bool:
+    """A fast single pass of numpy reductions that only says True where the full checks of
+    check_svbrdf must pass: channels 3:10 in [0, 1] and squared normal lengths well inside the
+    tolerance (a margin of 1e-6 of it covers the rounding of the lengths). NaN propagates through
+    the minima and maxima, and infinities leave the ranges, so both fail here too."""
+    a = _as_numpy(svbrdf)
+    if a is None:
+        return False
+    rest = a[:, 3:10]
+    if not (rest.min() >= 0 and rest.max() <= 1):
+        return False
+    n = a[:, 0:3]
+    sq = n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1] + n[:, 2] * n[:, 2]
+    tol = NORMAL_TOLERANCE * (1 - 1e-6)
+    return bool((1 - tol) ** 2 <= sq.min() and sq.max() <= (1 + tol) ** 2)
+
+
 def check_svbrdf(svbrdf: torch.Tensor, name: str = "svbrdf") -> None:
     """Raise ValueError unless ``svbrdf`` is a finite [B, 10, H, W] map stack with unit normals
     and albedos and roughness in [0, 1]."""
@@ -50,6 +75,8 @@ def check_svbrdf(svbrdf: torch.Tensor, name: str = "svbrdf") -> None:
         raise ValueError(f"{name}: is empty ({list(svbrdf.shape)})")
     if not svbrdf.dtype.is_floating_point:
         raise ValueError(f"{name}: expected a floating-point tensor, got {svbrdf.dtype}")
+    if _svbrdf_surely_valid(svbrdf):  # the common case, without the passes below
+        return
     if not torch.isfinite(svbrdf).all():
         raise ValueError(f"{name}: contains NaN or infinite values")
     length = svbrdf[:, 0:3].norm(dim=1)
@@ -68,6 +95,9 @@ def check_pattern(pattern: torch.Tensor, name: str = "pattern") -> None:
         raise ValueError(f"{name}: expected shape [3, Hp, Wp], got {list(pattern.shape)}")
     if not pattern.dtype.is_floating_point:
         raise ValueError(f"{name}: expected a floating-point tensor, got {pattern.dtype}")
+    a = _as_numpy(pattern)
+    if a is not None and a.min() >= 0 and a.max() <= 1:  # also finite: NaN propagates to min and max
+        return
     if not torch.isfinite(pattern).all():
         raise ValueError(f"{name}: contains NaN or infinite values")
     if pattern.min() < 0 or pattern.max() > 1:
