@@ -1,0 +1,61 @@
+"""``svbrdf-frame``: write the printable ArUco marker frame that lies around the sample."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from cli.common import Parser, run, writable_file
+
+EXAMPLE = """example:
+  svbrdf-frame --out frame.pdf --sample-mm 100          # one A4 page; print at 100 %
+  svbrdf-frame --out frame.png --sample-mm 100 --dpi 300
+
+Print it at 100 % (no "fit to page"), check the 50 mm bar of the PDF with a ruler, cut out the
+square opening (exactly --sample-mm wide) and lay the frame flat around the sample.
+"""
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
+
+
+def build_parser() -> Parser:
+    p = Parser(prog="svbrdf-frame", description="Write the printable marker frame (ArUco markers around "
+               "a square opening the size of the sample) as a one-page PDF or a PNG.", epilog=EXAMPLE)
+    p.add_argument("--out", type=writable_file, required=True, help="output file, .pdf or .png")
+    p.add_argument("--sample-mm", type=positive_float, default=100.0,
+                   help="side of the material sample (the frame's opening) in millimetres (default 100)")
+    p.add_argument("--dpi", type=positive_float,
+                   help="image resolution (default 300 for PNG, 600 for the image inside the PDF)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.out.suffix.lower() not in (".pdf", ".png"):
+        parser.error(f"--out: {args.out}: the frame is written as .pdf or .png")
+
+    def body() -> int:
+        from reconstruct.markers import FrameLayout, write_frame
+
+        layout = FrameLayout()
+        write_frame(args.out, layout, sample_mm=args.sample_mm, dpi=args.dpi)
+        side = 2 * layout.outer_half * args.sample_mm
+        print(f"wrote {args.out}: {layout.count} markers around a {args.sample_mm:g} mm opening, "
+              f"sheet {side:.1f} mm square")
+        return 0
+
+    return run("svbrdf-frame", body)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
