@@ -9,10 +9,11 @@ and a failure there removes what was written, so a failed run leaves the output 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -132,17 +133,57 @@ def _find_sample(options: RunOptions, picture: photo_mod.Photo, setup: CaptureSe
     return homography
 
 
+def paper_points(layout=None, spacing: float = 0.01, margin: float = 0.02) -> np.ndarray:
+    """(N, 2) normalised sample coordinates on the frame's white paper, at least ``margin`` from the
+    opening, the markers and the paper's edge."""
+    from .markers import FrameLayout
+
+    layout = layout or FrameLayout()
+    half = layout.outer_half - margin
+    axis = np.arange(-half, half + 1e-12, spacing)
+    x, y = np.meshgrid(axis, axis)
+    keep = np.maximum(np.abs(x), np.abs(y)) > 0.5 + margin  # outside the opening
+    for cx, cy in layout.marker_centres:
+        reach = layout.marker_size / 2 + margin
+        keep &= (np.abs(x - cx) > reach) | (np.abs(y - cy) > reach)
+    return np.stack([x[keep], y[keep]], 1)
+
+
+def paper_mean(linear: np.ndarray, homography: np.ndarray, layout=None) -> np.ndarray:
+    """Mean linear RGB of the frame's white paper in the photo (the white-balance reference)."""
+    points = paper_points(layout)
+    uvw = np.concatenate([points, np.ones((len(points), 1))], 1) @ np.asarray(homography).T
+    uv = uvw[:, :2] / uvw[:, 2:]
+    height, width = linear.shape[:2]
+    cols, rows = np.floor(uv[:, 0]).astype(int), np.floor(uv[:, 1]).astype(int)
+    inside = (cols >= 0) & (cols < width) & (rows >= 0) & (rows < height)
+    if inside.sum() < 50:
+        raise InputError("the frame's white paper is not in the photo: cannot white-balance on it")
+    mean = linear[rows[inside], cols[inside]].astype(np.float64).mean(0)
+    if mean.min() <= 0:
+        raise InputError("the frame's white paper is black in some channel: cannot white-balance on it")
+    return mean
+
+
 def _white_balance(options: RunOptions, picture: photo_mod.Photo, homography: np.ndarray) -> np.ndarray | None:
     wb = options.white_balance
     if wb is None:
         return None
     if wb == "frame":
-        from .markers import paper_mean
-
         reference = paper_mean(picture.linear, homography)
     else:
         reference = photo_mod.region_mean(picture.linear, wb, "--white-balance region")
     return photo_mod.white_balance_gains(reference)
+
+
+@contextlib.contextmanager
+def _naming(path: str) -> Iterator[None]:
+    """Prefix the photo's name to an InputError that does not name it yet."""
+    try:
+        yield
+    except InputError as exc:
+        text = str(exc)
+        raise InputError(text if text.startswith(path) else f"{path}: {text}") from None
 
 
 def run_photo(path: str | os.PathLike, out_dir: str | os.PathLike, model: ReconstructionModel,
@@ -164,9 +205,10 @@ def run_photo(path: str | os.PathLike, out_dir: str | os.PathLike, model: Recons
     timings["decode"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    homography = _find_sample(options, picture, setup, notes)
-    quad = photo_mod.sample_quad(homography)
-    gains = _white_balance(options, picture, homography)
+    with _naming(picture.path):
+        homography = _find_sample(options, picture, setup, notes)
+        quad = photo_mod.sample_quad(homography)
+        gains = _white_balance(options, picture, homography)
     timings["detection"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

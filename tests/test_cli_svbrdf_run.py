@@ -80,6 +80,8 @@ def _assert_refused(result: subprocess.CompletedProcess, *words: str) -> None:
     ("good.jpg", ["--fov", "20"], ["outside"]),
     ("good.jpg", ["--distance", "3"], ["geometry", "--force"]),
     ("good.jpg", ["--white-balance", "frame"], ["--markers"]),
+    ("good.jpg", ["--markers"], ["good.jpg", "marker frame not found"]),
+    ("good.jpg", ["--white-balance", "390,0,420,10"], ["good.jpg", "outside"]),
     ("good.jpg", ["--model", "good.jpg"], ["good.jpg", "svbrdf-model"]),
 ])
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(photos, tmp_path, name, args, words):

@@ -29,3 +29,19 @@ def test_capture_setup_scales_the_models_geometry_to_the_users_screen():
     assert setup.same_geometry(CaptureSetup())
     other = capture_setup(_Model(), RunOptions(screen=20.0, distance=30.0))
     assert not other.same_geometry(CaptureSetup())
+
+
+def test_paper_mean_reads_the_frames_white_paper_only():
+    from reconstruct.markers import INK_ALBEDO, PAPER_ALBEDO, FrameLayout, frame_albedo
+    from reconstruct.pipeline import paper_mean
+
+    layout = FrameLayout()
+    ppu = 200.0
+    albedo = frame_albedo(layout, ppu)
+    o = layout.outer_half
+    # Normalised (x, y) -> pixel of this image: column 0 at x = -o, row 0 at y = +o.
+    homography = np.array([[ppu, 0.0, o * ppu], [0.0, -ppu, o * ppu], [0.0, 0.0, 1.0]])
+    tint = np.array([1.0, 0.8, 0.5], np.float32)
+    image = albedo[..., :3] * tint + (1 - albedo[..., 3:]) * 0.3  # grey table in the opening
+    np.testing.assert_allclose(paper_mean(image, homography), PAPER_ALBEDO * tint, rtol=1e-5)
+    assert INK_ALBEDO < PAPER_ALBEDO
