@@ -22,10 +22,14 @@ Input transform
     bend of the curve between the two.
 
 Output mapping (CONVENTIONS s.2 channel layout, :mod:`reconstruct.encoding`)
-    The last convolution gives 10 raw channels. Normal: ``(x, y)`` raw,
-    ``z = softplus(raw_z) + 1e-3`` (strictly positive), then normalised to unit length,
-    so ``z > 0`` always and a zero raw output is the flat normal ``(0, 0, 1)``. Diffuse,
-    roughness and specular: sigmoid into ``[0, 1]`` (linear albedos, perceptual roughness).
+    The last convolution gives 10 raw channels. Normal: raw channels 0 and 1 are the surface's
+    slopes, ``n = normalize(raw_x, raw_y, 1)``, so ``z > 0`` always, a zero raw output is the
+    flat normal ``(0, 0, 1)`` and ``dn_xy / d raw_xy`` is the identity there. Raw channel 2 is
+    not used (kept so the last convolution keeps the map's 10-channel layout): a free ``z``, as
+    in ``normalize(raw_x, raw_y, softplus(raw_z))``, lets the L1 loss flatten every normal by
+    growing ``z``, which divides the slopes' gradient by ``z``; the first shipped run sat there
+    for 3000 steps (raw ``z`` about 32, predicted normals flat to 2e-3). Diffuse, roughness and
+    specular: sigmoid into ``[0, 1]`` (linear albedos, perceptual roughness).
 
 Sizes
     ``H`` and ``W`` need not be multiples of ``2**levels``: the input is padded
@@ -43,7 +47,6 @@ from reconstruct.encoding import DIFFUSE, NORMAL, ROUGHNESS, SPECULAR, SVBRDF_CH
 IMAGE_CHANNELS = 3
 POSITION_CHANNELS = 2
 DEFAULT_INPUT_SCALE = 10.0
-_NORMAL_Z_MIN = 1e-3
 
 # Sized for training on a 2-core CPU (1,138,506 parameters). The NAFNet paper's
 # deblurring model is width 32/64, enc_blocks [1, 1, 1, 28], middle 1, dec_blocks [1, 1, 1, 1].
@@ -253,10 +256,11 @@ class SVBRDFNet(nn.Module):
 
 
 def raw_to_svbrdf(raw: torch.Tensor) -> torch.Tensor:
-    """Map 10 unconstrained channels to a valid SVBRDF (unit normal with z > 0, the rest in [0, 1])."""
+    """Map 10 unconstrained channels to a valid SVBRDF (unit normal with z > 0, the rest in [0, 1]).
+
+    Channels 0, 1 are the normal's slopes; channel 2 is ignored (module docstring)."""
     xy = raw[:, NORMAL][:, :2]
-    z = F.softplus(raw[:, NORMAL][:, 2:]) + _NORMAL_Z_MIN
-    normal = torch.cat([xy, z], dim=1)
+    normal = torch.cat([xy, torch.ones_like(xy[:, :1])], dim=1)
     normal = normal / normal.norm(dim=1, keepdim=True)
     return torch.cat(
         [

@@ -65,6 +65,22 @@ def test_raw_to_svbrdf_limits_and_flat_default():
     assert out[0, 3].item() == 1.0 and out[0, 4].item() == 0.0
 
 
+def test_normal_slopes_have_no_free_scale():
+    # The normal depends on the two slopes only, and at the flat normal its x, y follow them 1:1:
+    # no raw channel can shrink the slopes' gradient (module docstring of reconstruct.network).
+    raw = torch.randn(1, 10, 3, 3, generator=torch.Generator().manual_seed(0))
+    other = raw.clone()
+    other[:, 2] = 40.0
+    assert torch.equal(raw_to_svbrdf(raw)[:, NORMAL], raw_to_svbrdf(other)[:, NORMAL])
+    flat = torch.zeros(1, 10, 1, 1, dtype=torch.float64)
+    jac = torch.autograd.functional.jacobian(lambda r: raw_to_svbrdf(r)[0, 0:2, 0, 0], flat)[:, 0, 0:2, 0, 0]
+    torch.testing.assert_close(jac, torch.eye(2, dtype=torch.float64))
+    slopes = torch.tensor([0.3, -0.2], dtype=torch.float64)
+    flat[0, 0:2, 0, 0] = slopes
+    n = raw_to_svbrdf(flat)[0, NORMAL, 0, 0]
+    torch.testing.assert_close(n[:2] / n[2], slopes)
+
+
 def test_input_transform_handles_raw_render_output():
     x = torch.tensor([-1.0, 0.0, 0.01, 1.0, 1e3, 1e8])
     y = transform_input(x, 10.0)
