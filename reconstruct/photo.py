@@ -74,12 +74,13 @@ class Photo:
 
 
 def _exif_fov(meta: dict[str, float]) -> tuple[float | None, str]:
-    if "focal_35mm" in meta:
-        return fov_from_35mm_equivalent(meta["focal_35mm"], int(meta["width"]), int(meta["height"])), \
-            f"EXIF 35 mm equivalent focal length {meta['focal_35mm']:g} mm"
+    # The sensor's width, where given, is exact; EXIF rounds the 35 mm equivalent to whole mm.
     if "focal_mm" in meta and "sensor_width_mm" in meta:
         return fov_from_focal_length(meta["focal_mm"], meta["sensor_width_mm"]), \
             f"EXIF focal length {meta['focal_mm']:g} mm on a {meta['sensor_width_mm']:.3g} mm wide sensor"
+    if "focal_35mm" in meta:
+        return fov_from_35mm_equivalent(meta["focal_35mm"], int(meta["width"]), int(meta["height"])), \
+            f"EXIF 35 mm equivalent focal length {meta['focal_35mm']:g} mm"
     return None, "none"
 
 
