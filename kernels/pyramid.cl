@@ -1,5 +1,12 @@
 /* Building the filtered pattern pyramid and its adjoint (see pyramid.h). Each kernel runs one
- * work-item per (channel, row) of the level it writes, looping along the row. */
+ * work-item per (channel, row) of the level it writes, looping along the row: LANES outputs at a
+ * time in SIMD away from the level's left and right borders (where every tap is inside the level
+ * and the column normalisation is 1), one at a time near them; both compute the same sums in the
+ * same order. */
+#ifndef BRDF_VECTOR_WIDTH
+#define BRDF_VECTOR_WIDTH 8
+#endif
+#define LANES BRDF_VECTOR_WIDTH
 #include "pyramid.h"
 
 /* Normalisation of the taps of output index o (0 <= o < (size + 1) / 2) along an axis of `size`
@@ -11,6 +18,23 @@ inline real tap_norm(int o, int size)
            (2 * o + 2 >= size ? (real)0.125 : (real)0);
 }
 
+/* Output j of a row of level k+1 from the four rows s[0..3] of level k (null where outside). */
+inline real down_one(__global const real *const *s, int src_width, int j)
+{
+    real acc = 0;
+    for (int a = 0; a < 4; ++a) {
+        if (!s[a])
+            continue;
+        for (int b = 0; b < 4; ++b) {
+            int x = 2 * j - 1 + b;
+            if (x < 0 || x >= src_width)
+                continue;
+            acc += pyramid_tap(a) * pyramid_tap(b) * s[a][x];
+        }
+    }
+    return acc;
+}
+
 /* Level k+1 (dst) from level k (src). */
 __kernel void pyramid_down(__global real *pyr, __global const int *levels, int k)
 {
@@ -19,23 +43,36 @@ __kernel void pyramid_down(__global real *pyr, __global const int *levels, int k
     if (g >= 3 * dst.height)
         return;
     int c = g / dst.height, i = g - c * dst.height;
-    __global const real *s = pyr + src.offset + (size_t)c * src.height * src.width;
+    __global const real *plane = pyr + src.offset + (size_t)c * src.height * src.width;
+    __global const real *s[4];
+    for (int a = 0; a < 4; ++a) {
+        int y = 2 * i - 1 + a;
+        s[a] = (y >= 0 && y < src.height) ? plane + (size_t)y * src.width : 0;
+    }
     __global real *out = pyr + dst.offset + (size_t)(c * dst.height + i) * dst.width;
     real ni = tap_norm(i, src.height);
-    for (int j = 0; j < dst.width; ++j) {
-        real acc = 0;
-        for (int a = 0; a < 4; ++a) {
-            int y = 2 * i - 1 + a;
-            if (y < 0 || y >= src.height)
-                continue;
-            for (int b = 0; b < 4; ++b) {
-                int x = 2 * j - 1 + b;
-                if (x < 0 || x >= src.width)
+    for (int j0 = 0; j0 < dst.width; j0 += LANES) {
+        /* all taps 2 j - 1 .. 2 j + 2 of the block inside the row: tap_norm(j) = 1 */
+        if (j0 >= 1 && 2 * j0 + 2 * LANES < src.width) {
+            realv acc = 0;
+            for (int a = 0; a < 4; ++a) {
+                if (!s[a])
                     continue;
-                acc += pyramid_tap(a) * pyramid_tap(b) * s[y * src.width + x];
+                real row[2 * LANES + 2];
+                for (int t = 0; t < 2 * LANES + 2; ++t)
+                    row[t] = s[a][2 * j0 - 1 + t];
+                for (int b = 0; b < 4; ++b) {
+                    real tap[LANES];
+                    for (int l = 0; l < LANES; ++l)
+                        tap[l] = row[2 * l + b];
+                    acc += pyramid_tap(a) * pyramid_tap(b) * vloadv(0, tap);
+                }
             }
+            vstorev(acc / (ni * (real)1), 0, out + j0);
+        } else {
+            for (int j = j0; j < min(j0 + LANES, dst.width); ++j)
+                out[j] = down_one(s, src.width, j) / (ni * tap_norm(j, src.width));
         }
-        out[j] = acc / (ni * tap_norm(j, src.width));
     }
 }
 
@@ -91,12 +128,44 @@ __kernel void pyramid_adjoint_parts(__global real *grad, __global const real *pa
     size_t start = src.offset + (size_t)(c * src.height + y) * src.width;
     int finer = k + 1 < n_levels;
     Level dst = get_level(levels, finer ? k + 1 : k);
-    for (int x = 0; x < src.width; ++x) {
-        real acc = 0;
-        for (int part = 0; part < n_parts; ++part)
-            acc += partial[(size_t)part * pyramid_size + start + x];
-        if (finer)
-            acc += adjoint_gather(grad, src, dst, c, y, x);
-        grad[start + x] = acc;
+    for (int x0 = 0; x0 < src.width; x0 += LANES) {
+        /* the block's coarse columns j = x0 / 2 - 1 .. x0 / 2 + LANES / 2 + 1 inside the coarse
+         * row, with tap_norm(j) = 1 (see adjoint_gather) */
+        if (x0 >= 4 && x0 + LANES + 4 < src.width) {
+            realv acc = 0;
+            for (int part = 0; part < n_parts; ++part)
+                acc += vloadv(0, partial + (size_t)part * pyramid_size + start + x0);
+            if (finer) {
+                realv adj = 0;
+                int i0 = ((y + 1) >> 1) - 1;
+                for (int i = i0; i <= i0 + 1; ++i) {
+                    if (i < 0 || i >= dst.height)
+                        continue;
+                    real ta = pyramid_tap(y - (2 * i - 1)), ni = tap_norm(i, src.height);
+                    __global const real *row = grad + dst.offset + (size_t)(c * dst.height + i) * dst.width + x0 / 2 - 1;
+                    real first[LANES], second[LANES], wf[LANES], ws[LANES];
+                    for (int l = 0; l < LANES; ++l) {
+                        /* x = x0 + l is tap 3 (even x) or 2 (odd) of its first column, 1 or 0 of the second */
+                        first[l] = row[(l + 1) >> 1];
+                        second[l] = row[((l + 1) >> 1) + 1];
+                        wf[l] = ta * pyramid_tap(3 - (l & 1)) / (ni * (real)1);
+                        ws[l] = ta * pyramid_tap(1 - (l & 1)) / (ni * (real)1);
+                    }
+                    adj += vloadv(0, wf) * vloadv(0, first);
+                    adj += vloadv(0, ws) * vloadv(0, second);
+                }
+                acc += adj;
+            }
+            vstorev(acc, 0, grad + start + x0);
+            continue;
+        }
+        for (int x = x0; x < min(x0 + LANES, src.width); ++x) {
+            real acc = 0;
+            for (int part = 0; part < n_parts; ++part)
+                acc += partial[(size_t)part * pyramid_size + start + x];
+            if (finer)
+                acc += adjoint_gather(grad, src, dst, c, y, x);
+            grad[start + x] = acc;
+        }
     }
 }

@@ -8,6 +8,8 @@ these in a ``torch.autograd.Function``; ``ltcrender.torch_ltc`` is the same rend
 from __future__ import annotations
 
 import functools
+import threading
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +37,8 @@ BIAS_MAX = 2.5
 # The fetch backward uses one private pyramid buffer per part (see fetch_backward_parts);
 # at most this many bytes for all of them.
 PARTS_MAX_BYTES = 256 << 20
+# Device buffers are reused between calls (see BufferPool); at most this many bytes wait unused.
+POOL_MAX_BYTES = 1 << 30
 
 
 @dataclass(frozen=True)
@@ -97,6 +101,37 @@ def _kernels(precision: str) -> dict:
     return out
 
 
+class BufferPool:
+    """Device buffers kept for reuse between calls. A freshly allocated buffer pays for the page
+    faults of its memory on first use, which for the backward's pyramid-sized scratch buffers (one
+    per part) cost more than the kernels themselves. ``take`` hands out a free buffer of that exact
+    size (or a new one), ``give`` puts one back once nothing queued uses it any more; the oldest
+    free buffers are released beyond ``max_bytes``."""
+
+    def __init__(self, max_bytes: int = POOL_MAX_BYTES) -> None:
+        self.max_bytes = max_bytes
+        self._free: list = []  # oldest first
+        self._lock = threading.Lock()
+
+    def take(self, nbytes: int):
+        nbytes = max(int(nbytes), 1)
+        with self._lock:
+            for i in range(len(self._free) - 1, -1, -1):
+                if self._free[i].size == nbytes:
+                    return self._free.pop(i)
+        return runtime.empty_device(nbytes)
+
+    def give(self, *buffers) -> None:
+        with self._lock:
+            self._free.extend(buffers)
+            total = sum(b.size for b in self._free)
+            while self._free and total > self.max_bytes:
+                total -= self._free.pop(0).size
+
+
+POOL = BufferPool()
+
+
 def _launch(kernel, global_size: int, *args, local: int = runtime.LOCAL_SIZE) -> None:
     rt = runtime.get_runtime()
     kernel(rt.queue, (runtime.padded(global_size, local),), (local,), *args)
@@ -123,7 +158,7 @@ def build_pyramid(pattern: np.ndarray, precision: str = "float") -> tuple[object
     rt = runtime.get_runtime()
     real = runtime.real_dtype(precision)
     layout = pyramid_layout(pattern.shape[1], pattern.shape[2])
-    pyr = runtime.empty_device(pyramid_size(layout) * real.itemsize)
+    pyr = POOL.take(pyramid_size(layout) * real.itemsize)
     cl.enqueue_copy(rt.queue, pyr, np.ascontiguousarray(pattern, real))
     levels = runtime.to_device(layout)
     k = _kernels(precision)
@@ -149,17 +184,20 @@ def forward(svbrdf: np.ndarray, pattern: np.ndarray, setup: CaptureSetup, table:
     pyr, levels, layout = build_pyramid(pattern, opts.precision)
     maps = np.ascontiguousarray(svbrdf, real)
     image = np.empty((b, 3, h, w), real)
-    image_buf = runtime.empty_device(image.nbytes)
+    image_buf = POOL.take(image.nbytes)
     plane_pad = -(-h * w // LANES) * LANES
-    records = runtime.empty_device(b * plane_pad * RECORD_STRIDE * real.itemsize)
+    records = POOL.take(b * plane_pad * RECORD_STRIDE * real.itemsize)
     _launch(_kernels(opts.precision)["ltc_render"], b * plane_pad // LANES,
             runtime.to_device(maps), np.int32(b), np.int32(h), np.int32(w), np.int32(plane_pad), pyr, levels,
             np.int32(len(layout)), np.int32(max(pattern.shape[1:])),
             runtime.to_device(table.packed().astype(real)), np.int32(table.size),
             runtime.to_device(scene_params(setup, opts).astype(real)), np.int32(FETCHES[opts.fetch]),
             image_buf, records, local=RENDER_LOCAL_SIZE)
-    runtime.from_device(image_buf, image)
-    return image, ForwardState(records, levels, layout, b, h * w, plane_pad, tuple(pattern.shape), opts)
+    runtime.from_device(image_buf, image)  # blocking: the kernels before it are done
+    POOL.give(pyr, image_buf)
+    state = ForwardState(records, levels, layout, b, h * w, plane_pad, tuple(pattern.shape), opts)
+    weakref.finalize(state, POOL.give, records)
+    return image, state
 
 
 def backward(state: ForwardState, grad_image: np.ndarray) -> np.ndarray:
@@ -171,8 +209,8 @@ def backward(state: ForwardState, grad_image: np.ndarray) -> np.ndarray:
     size = pyramid_size(layout)
     rt = runtime.get_runtime()
     parts = max(1, min(2 * rt.device.max_compute_units, PARTS_MAX_BYTES // (size * real.itemsize)))
-    partial = runtime.empty_device(parts * size * real.itemsize)
-    grad = runtime.empty_device(size * real.itemsize)
+    partial = POOL.take(parts * size * real.itemsize)
+    grad = POOL.take(size * real.itemsize)
     _launch(k["fetch_backward_parts"], parts, runtime.to_device(np.ascontiguousarray(grad_image, real)),
             state.records, np.int32(state.batch), np.int32(state.plane), np.int32(state.plane_pad), state.levels,
             np.int32(len(layout)), np.int32(size), np.int32(opts.diffuse_gradient), np.int32(parts), partial,
@@ -182,4 +220,6 @@ def backward(state: ForwardState, grad_image: np.ndarray) -> np.ndarray:
         _launch(k["pyramid_adjoint_parts"], 3 * int(h), grad, partial, np.int32(parts), np.int32(size),
                 state.levels, np.int32(len(layout)), np.int32(level))
     _, hp, wp = state.pattern_shape
-    return runtime.from_device(grad, np.empty((3, hp, wp), real))  # level 0 leads the buffer
+    out = runtime.from_device(grad, np.empty((3, hp, wp), real))  # level 0 leads the buffer; blocking
+    POOL.give(partial, grad)
+    return out

@@ -108,6 +108,9 @@ CASES = (
        for setup, dg in (("perturbed", False), ("perturbed", True), ("other", False))]
     + [("grazing", kind, (12, 12), fetch, True, "default") for kind in ("gradient", "texel")
        for fetch in ("paper", "original")]
+    # wide enough for the SIMD blocks of the pyramid kernels (away from the levels' borders)
+    + [("procedural", "texel", (40, 72), "paper", True, "default"),
+       ("procedural", "gradient", (72, 41), "original", False, "perturbed")]
 )
 SETUPS = {"default": CaptureSetup(), "perturbed": PERTURBED, "other": OTHER_GEOMETRY}
 
@@ -153,6 +156,21 @@ def test_double_build_matches_oracle_tightly(fetch, setup):
     image, grad = opencl_and_grad(svbrdf, pattern, SETUPS[setup], opts, weights)
     ref_image, ref_grad = oracle_and_grad(svbrdf, pattern, SETUPS[setup], opts, weights)
     assert image.dtype == torch.float64 and grad.dtype == torch.float64
+    assert rel_err(image, ref_image) <= 1e-9
+    assert rel_err(grad, ref_grad) <= 1e-9
+
+
+@pytest.mark.parametrize("hw", [(48, 80), (37, 101)])
+def test_double_build_matches_oracle_tightly_wide_pattern(hw):
+    """Patterns whose levels are wide enough for the SIMD blocks of pyramid_down and
+    pyramid_adjoint_parts, mixed with the one-at-a-time borders: equal to the oracle to rounding;
+    maps of 13 x 11 pixels (not a multiple of the 8 lanes of the forward kernel)."""
+    svbrdf = generate_batch([11, 23], 13)[:, :, :, :11].double().contiguous()
+    pattern = make_pattern("texel", *hw, dtype=torch.float64)
+    opts = LTCOptions(diffuse_gradient=True, precision="double")
+    weights = torch.randn(2, 3, 13, 11, generator=torch.Generator().manual_seed(12), dtype=torch.float64)
+    image, grad = opencl_and_grad(svbrdf, pattern, PERTURBED, opts, weights)
+    ref_image, ref_grad = oracle_and_grad(svbrdf, pattern, PERTURBED, opts, weights)
     assert rel_err(image, ref_image) <= 1e-9
     assert rel_err(grad, ref_grad) <= 1e-9
 

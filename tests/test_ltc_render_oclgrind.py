@@ -5,8 +5,10 @@ simulator: ``pytest -m oclgrind`` (excluded from the default run).
 ``LTCRENDER_DEVICE=Oclgrind`` is set too, so that a run which somehow still saw PoCL fails
 instead of checking nothing. The script builds pyramids and runs the forward and backward passes
 (``ltc.read_pyramid``, ``ltc.forward``, ``ltc.backward``) on tiny inputs: 1 x 10 x 2 x 2 maps
-(one texel facing away from the camera, the black path), 3 x 2 x 2 and 3 x 3 x 5 patterns, both
-fetches, with the diffuse gradient, float and double builds.
+(one texel facing away from the camera, the black path; 4 pixels, so one partly filled block of
+the forward kernel's 8 lanes), 3 x 2 x 2, 3 x 3 x 5 and 3 x 5 x 41 patterns (the last wide enough
+for the SIMD blocks of the pyramid kernels), both fetches, with the diffuse gradient, float and
+double builds.
 
 Two runs:
 
@@ -132,7 +134,9 @@ BODY = textwrap.dedent(
 
     def patterns():
         return {"2x2": np.linspace(0.0, 1.0, 12).reshape(3, 2, 2),
-                "3x5": (np.arange(45).reshape(3, 3, 5) % 7) / 6.0}
+                "3x5": (np.arange(45).reshape(3, 3, 5) % 7) / 6.0,
+                # wide enough for the SIMD blocks of the pyramid kernels
+                "5x41": (np.arange(615).reshape(3, 5, 41) % 11) / 10.0}
 
 
     def run():

@@ -295,3 +295,43 @@ def test_vertices_on_the_horizon():
     e_full, _ = kp.quad_integral((full @ rot.T)[None])
     assert abs(f[0, 0] - e_full[0] / 2) < 1e-12
     assert abs(e[0] - validation.polygon_cosine_integral(wall)) < 1e-12
+
+
+# ------------------------------------------------------------------ the SIMD version
+def quad_integral_vector(quads, precision):
+    """quad_cosine_integral_v (kernels/polygon_probes.cl, 8 quads per work-item) -> (E, F)."""
+    import pyopencl as cl
+
+    from ltcrender import runtime
+
+    width = 8
+    real = runtime.real_dtype(precision)
+    n = len(quads)
+    blocks = -(-n // width)
+    host = np.zeros((blocks * width, 4, 3), real)
+    host[:n] = quads
+    host[n:] = quads[0]
+    out = np.empty((blocks * width, 4), real)
+    out_buf = runtime.empty_device(out.nbytes)
+    kernel = cl.Kernel(runtime.get_program("polygon_probes.cl", precision), "probe_quad_integral_v")
+    kernel(runtime.get_runtime().queue, (runtime.padded(blocks),), (runtime.LOCAL_SIZE,), np.int32(blocks),
+           runtime.to_device(host), out_buf)
+    runtime.from_device(out_buf, out)
+    out = out[:n].astype(np.float64)
+    return out[:, 0], out[:, 1:]
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_vector_version_equals_scalar(precision):
+    """quad_cosine_integral_v, whose lanes hold quads of every clipping case side by side (0, 3, 4
+    and 5 vertices, corners on the horizon), equals the scalar version to rounding."""
+    quads = random_quads(2001, seed=3)
+    on_plane = rect([2.0, 0.5, 0.0], [0.3, 0, 0], [0, 0.4, 0])
+    corner_on = rect([0.5, 0.2, 0.3], [0.2, 0.0, 0.3], [0.0, 0.3, 0.0])
+    quads = np.concatenate([quads, [on_plane, on_plane[::-1], corner_on, corner_on[::-1]]])
+    assert {0, 3, 4, 5} <= {clipped_vertex_count(q) for q in quads[:64]}
+    e_s, f_s = kp.quad_integral(quads, precision)
+    e_v, f_v = quad_integral_vector(quads, precision)
+    tol = 1e-13 if precision == "double" else 1e-6
+    np.testing.assert_allclose(e_v, e_s, rtol=0, atol=tol)
+    np.testing.assert_allclose(f_v, f_s, rtol=0, atol=tol)
