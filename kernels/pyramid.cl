@@ -9,6 +9,15 @@
 #define LANES BRDF_VECTOR_WIDTH
 #include "pyramid.h"
 
+#if LANES == 8 /* the SIMD blocks' strided and repeated loads as shuffles of contiguous ones */
+#if REAL_IS_DOUBLE
+typedef ulong8 shufv;
+#else
+typedef uint8 shufv;
+#endif
+#define LANE_SHUFFLES 1
+#endif
+
 /* Normalisation of the taps of output index o (0 <= o < (size + 1) / 2) along an axis of `size`
  * input texels: the sum of the taps 2o - 1 .. 2o + 2 that fall inside 0 .. size - 1 (2o always
  * does). Sums of eighths: exact in any order. */
@@ -58,15 +67,24 @@ __kernel void pyramid_down(__global real *pyr, __global const int *levels, int k
             for (int a = 0; a < 4; ++a) {
                 if (!s[a])
                     continue;
-                real row[2 * LANES + 2];
-                for (int t = 0; t < 2 * LANES + 2; ++t)
-                    row[t] = s[a][2 * j0 - 1 + t];
+                /* tap b of output j0 + l is input 2 (j0 + l) - 1 + b */
+                __global const real *row = s[a] + 2 * j0 - 1;
+#ifdef LANE_SHUFFLES
+                realv v0 = vloadv(0, row), v1 = vloadv(0, row + 8), v2 = vloadv(0, row + 2), v3 = vloadv(0, row + 10);
+                const shufv even = (shufv)(0, 2, 4, 6, 8, 10, 12, 14), odd = even + (shufv)1;
+                realv taps[4] = {shuffle2(v0, v1, even), shuffle2(v0, v1, odd), shuffle2(v2, v3, even),
+                                 shuffle2(v2, v3, odd)};
+#else
+                realv taps[4];
                 for (int b = 0; b < 4; ++b) {
                     real tap[LANES];
                     for (int l = 0; l < LANES; ++l)
                         tap[l] = row[2 * l + b];
-                    acc += pyramid_tap(a) * pyramid_tap(b) * vloadv(0, tap);
+                    taps[b] = vloadv(0, tap);
                 }
+#endif
+                for (int b = 0; b < 4; ++b)
+                    acc += pyramid_tap(a) * pyramid_tap(b) * taps[b];
             }
             vstorev(acc / (ni * (real)1), 0, out + j0);
         } else {
@@ -143,16 +161,27 @@ __kernel void pyramid_adjoint_parts(__global real *grad, __global const real *pa
                         continue;
                     real ta = pyramid_tap(y - (2 * i - 1)), ni = tap_norm(i, src.height);
                     __global const real *row = grad + dst.offset + (size_t)(c * dst.height + i) * dst.width + x0 / 2 - 1;
-                    real first[LANES], second[LANES], wf[LANES], ws[LANES];
+                    /* x = x0 + l is tap 3 (even x) or 2 (odd) of its first column, row[(l + 1) / 2],
+                     * and tap 1 or 0 of the second, the next one */
+                    real wf[LANES], ws[LANES];
                     for (int l = 0; l < LANES; ++l) {
-                        /* x = x0 + l is tap 3 (even x) or 2 (odd) of its first column, 1 or 0 of the second */
-                        first[l] = row[(l + 1) >> 1];
-                        second[l] = row[((l + 1) >> 1) + 1];
                         wf[l] = ta * pyramid_tap(3 - (l & 1)) / (ni * (real)1);
                         ws[l] = ta * pyramid_tap(1 - (l & 1)) / (ni * (real)1);
                     }
-                    adj += vloadv(0, wf) * vloadv(0, first);
-                    adj += vloadv(0, ws) * vloadv(0, second);
+#ifdef LANE_SHUFFLES
+                    realv v = vloadv(0, row);
+                    const shufv to_first = (shufv)(0, 1, 1, 2, 2, 3, 3, 4);
+                    realv first = shuffle(v, to_first), second = shuffle(v, to_first + (shufv)1);
+#else
+                    real f[LANES], n[LANES];
+                    for (int l = 0; l < LANES; ++l) {
+                        f[l] = row[(l + 1) >> 1];
+                        n[l] = row[((l + 1) >> 1) + 1];
+                    }
+                    realv first = vloadv(0, f), second = vloadv(0, n);
+#endif
+                    adj += vloadv(0, wf) * first;
+                    adj += vloadv(0, ws) * second;
                 }
                 acc += adj;
             }
