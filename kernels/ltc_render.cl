@@ -62,8 +62,7 @@ inline Scene load_scene(__global const real *p)
 
 /* Forward pass. Work-item g renders the LANES pixels p0 .. p0 + LANES - 1 of image b, one per
  * SIMD lane; each image's H * W pixels are padded to plane_pad (a multiple of LANES), and lanes
- * past the image's end compute a copy of its last pixel and store only records. The table lookup
- * (ltc_table.h) and the texel loads of the pattern fetches (gathers) run lane by lane. svbrdf: [B, 10, H, W]; image: [B, 3, H, W]; records: [RECORD_STRIDE, B, plane_pad]. */
+ * past the image's end compute a copy of its last pixel and store only records. svbrdf: [B, 10, H, W]; image: [B, 3, H, W]; records: [RECORD_STRIDE, B, plane_pad]. */
 __kernel void ltc_render(__global const real *svbrdf, int batch, int height, int width, int plane_pad,
                          __global const real *pyr, __global const int *levels, int n_levels,
                          int texels, __global const real *table, int table_size,
@@ -90,33 +89,26 @@ __kernel void ltc_render(__global const real *svbrdf, int batch, int height, int
             ch[c] = vloadv(0, lane);
         }
     }
-    real px[LANES], py[LANES];
+    real col[LANES], row[LANES]; /* of each lane's pixel */
+    int i = p0 / width, j = p0 - i * width;
     for (int l = 0; l < LANES; ++l) {
-        int p = p0 + min(l, valid - 1), i = p / width, j = p - i * width;
-        px[l] = ((real)-0.5 + ((real)j + (real)0.5) / (real)width) * scene.s;
-        py[l] = ((real)0.5 - ((real)i + (real)0.5) / (real)height) * scene.s;
+        col[l] = (real)j;
+        row[l] = (real)i;
+        if (l + 1 < valid && ++j == width) {
+            j = 0;
+            ++i;
+        }
     }
     realv3 n = v3_make_v(ch[0], ch[1], ch[2]);
-    realv3 x = v3_make_v(vloadv(0, px), vloadv(0, py), (realv)0);
+    realv3 x = v3_make_v(((real)-0.5 + (vloadv(0, col) + (real)0.5) / (real)width) * scene.s,
+                         ((real)0.5 - (vloadv(0, row) + (real)0.5) / (real)height) * scene.s, (realv)0);
     realv3 v = v3_normalize_v(v3_sub_v(v3_splat_v(scene.camera), x));
     realv cos_v = v3_dot_v(n, v);
     maskv lit = cos_v > (real)0; /* else seen from below its shading horizon: black */
 
-    /* the LTC table, lane by lane */
-    real rough[LANES], cosv[LANES], entry[6][LANES];
-    vstorev(ch[6], 0, rough);
-    vstorev(cos_v, 0, cosv);
-    for (int l = 0; l < LANES; ++l) {
-        LTCEntry e = ltc_lookup(table, table_size, rough[l], cosv[l]);
-        entry[0][l] = e.m00;
-        entry[1][l] = e.m02;
-        entry[2][l] = e.m20;
-        entry[3][l] = e.m22;
-        entry[4][l] = e.norm;
-        entry[5][l] = e.fresnel;
-    }
-    realv m00 = vloadv(0, entry[0]), m02 = vloadv(0, entry[1]), m20 = vloadv(0, entry[2]),
-          m22 = vloadv(0, entry[3]), norm = vloadv(0, entry[4]), fresnel = vloadv(0, entry[5]);
+    realv entry[TABLE_STRIDE]; /* M^-1 00, 02, 20, 22, norm, fresnel */
+    ltc_lookup_entries_v(table, table_size, ch[6], cos_v, entry);
+    realv m00 = entry[0], m02 = entry[1], m20 = entry[2], m22 = entry[3], norm = entry[4], fresnel = entry[5];
 
     realv3 x_axis, y_axis, q[4], qt[4], ff;
     view_frame_v(n, v, &x_axis, &y_axis);

@@ -1,9 +1,11 @@
 /* LTC table lookup, as ltcrender/tables.py LTCTable.lookup does it: bilinear on the grid
  * corners in (r, u = sqrt(1 - cos theta_v)), clamped, on each stored entry. A table is
- * [N * N, 6] reals, row-major in (r, u): m_inv 00, 02, 20, 22 (m_inv 11 = 1), norm, fresnel. */
+ * [N * N, 6] reals, row-major in (r, u): m_inv 00, 02, 20, 22 (m_inv 11 = 1), norm, fresnel.
+ * The interpolation is ltc_table_terms.h, for one lookup (ltc_lookup) or, where
+ * BRDF_VECTOR_WIDTH is set, one per SIMD lane (ltc_lookup_entries_v). */
 #ifndef LTC_TABLE_H
 #define LTC_TABLE_H
-#include "common.h"
+#include "vec3.h"
 
 #define TABLE_STRIDE 6
 
@@ -12,19 +14,32 @@ typedef struct {
     real norm, fresnel;
 } LTCEntry;
 
+inline real table_at(__global const real *table, int i) { return table[i]; }
+
+#define T real
+#define I int
+#define FN(name) name
+#include "ltc_table_terms.h"
+#undef T
+#undef I
+#undef FN
+
+#ifdef BRDF_VECTOR_WIDTH
+inline realv table_at_v(__global const real *table, intv i) { return gather_v(table, i); }
+
+#define T realv
+#define I intv
+#define FN(name) name##_v
+#include "ltc_table_terms.h"
+#undef T
+#undef I
+#undef FN
+#endif
+
 inline LTCEntry ltc_lookup(__global const real *table, int n, real roughness, real cos_theta)
 {
-    real fr = clamp(roughness, (real)0, (real)1) * (real)(n - 1);
-    real fu = sqrt(clamp((real)1 - cos_theta, (real)0, (real)1)) * (real)(n - 1);
-    int i0 = min((int)floor(fr), n - 2);
-    int j0 = min((int)floor(fu), n - 2);
-    real tr = fr - (real)i0, tu = fu - (real)j0;
-    real w[4] = {((real)1 - tr) * ((real)1 - tu), ((real)1 - tr) * tu, tr * ((real)1 - tu), tr * tu};
-    int idx[4] = {i0 * n + j0, i0 * n + j0 + 1, (i0 + 1) * n + j0, (i0 + 1) * n + j0 + 1};
-    real v[TABLE_STRIDE] = {0, 0, 0, 0, 0, 0};
-    for (int k = 0; k < 4; ++k)
-        for (int e = 0; e < TABLE_STRIDE; ++e)
-            v[e] += w[k] * table[TABLE_STRIDE * idx[k] + e];
+    real v[TABLE_STRIDE];
+    ltc_lookup_entries(table, n, roughness, cos_theta, v);
     LTCEntry r = {v[0], v[1], v[2], v[3], v[4], v[5]};
     return r;
 }

@@ -44,13 +44,10 @@ inline void level_of(__global const int *levels, int k, int *width, int *height,
 #ifdef BRDF_VECTOR_WIDTH
 inline void level_of_v(__global const int *levels, intv k, intv *width, intv *height, intv *offset)
 {
-    int ks[BRDF_VECTOR_WIDTH], w[BRDF_VECTOR_WIDTH], h[BRDF_VECTOR_WIDTH], o[BRDF_VECTOR_WIDTH];
-    vstorev(k, 0, ks);
-    for (int l = 0; l < BRDF_VECTOR_WIDTH; ++l)
-        level_of(levels, ks[l], &w[l], &h[l], &o[l]);
-    *width = vloadv(0, w);
-    *height = vloadv(0, h);
-    *offset = vloadv(0, o);
+    intv k3 = (intv)3 * k;
+    *width = gather_int_v(levels, k3);
+    *height = gather_int_v(levels, k3 + (intv)1);
+    *offset = gather_int_v(levels, k3 + (intv)2);
 }
 
 #define T realv
@@ -76,8 +73,8 @@ inline real3 pyramid_fetch(__global const real *pyr, __global const int *levels,
 }
 
 #ifdef BRDF_VECTOR_WIDTH
-/* Trilinear fetches at BRDF_VECTOR_WIDTH (u, v, lod), one per lane: the taps in SIMD, the texel
- * loads (gathers) lane by lane; sums in the order of pyramid_fetch. rgb[3]: the colours. */
+/* Trilinear fetches at BRDF_VECTOR_WIDTH (u, v, lod), one per lane (texel loads as gathers); sums
+ * in the order of pyramid_fetch. rgb[3]: the colours. */
 inline void pyramid_fetch_v(__global const real *pyr, __global const int *levels, int n_levels, realv u,
                             realv v, realv lod, realv *rgb)
 {
@@ -85,19 +82,9 @@ inline void pyramid_fetch_v(__global const real *pyr, __global const int *levels
     realv weight[8];
     trilinear_taps_v(levels, n_levels, u, v, lod, index, weight, plane);
     rgb[0] = rgb[1] = rgb[2] = (realv)0;
-    for (int t = 0; t < 8; ++t) {
-        int idx[BRDF_VECTOR_WIDTH], pl[BRDF_VECTOR_WIDTH];
-        real tex[3][BRDF_VECTOR_WIDTH];
-        vstorev(index[t], 0, idx);
-        vstorev(plane[t], 0, pl);
-        for (int l = 0; l < BRDF_VECTOR_WIDTH; ++l) {
-            tex[0][l] = pyr[idx[l]];
-            tex[1][l] = pyr[idx[l] + pl[l]];
-            tex[2][l] = pyr[idx[l] + 2 * pl[l]];
-        }
+    for (int t = 0; t < 8; ++t)
         for (int c = 0; c < 3; ++c)
-            rgb[c] += weight[t] * vloadv(0, tex[c]);
-    }
+            rgb[c] += weight[t] * gather_v(pyr, index[t] + (intv)c * plane[t]);
 }
 #endif
 

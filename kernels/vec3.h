@@ -74,6 +74,20 @@ inline realv to_real_v(intv x) { return convert_float16(x); }
 inline intv to_int_v(realv x) { return convert_int16(x); }
 #endif
 
+/* p[i] in each lane (a gather: the compiler may use the CPU's gather instruction). */
+#if BRDF_VECTOR_WIDTH == 4
+#define LANE_LIST(p, i) (p)[(i).s0], (p)[(i).s1], (p)[(i).s2], (p)[(i).s3]
+#elif BRDF_VECTOR_WIDTH == 8
+#define LANE_LIST(p, i) (p)[(i).s0], (p)[(i).s1], (p)[(i).s2], (p)[(i).s3], (p)[(i).s4], (p)[(i).s5], \
+                        (p)[(i).s6], (p)[(i).s7]
+#else
+#define LANE_LIST(p, i) (p)[(i).s0], (p)[(i).s1], (p)[(i).s2], (p)[(i).s3], (p)[(i).s4], (p)[(i).s5], \
+                        (p)[(i).s6], (p)[(i).s7], (p)[(i).s8], (p)[(i).s9], (p)[(i).sa], (p)[(i).sb], \
+                        (p)[(i).sc], (p)[(i).sd], (p)[(i).se], (p)[(i).sf]
+#endif
+inline realv gather_v(__global const real *p, intv i) { return (realv)(LANE_LIST(p, i)); }
+inline intv gather_int_v(__global const int *p, intv i) { return (intv)(LANE_LIST(p, i)); }
+
 typedef struct {
     realv x, y, z;
 } realv3;

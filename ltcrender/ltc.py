@@ -23,7 +23,7 @@ RECORD_STRIDE = 12  # kernels/ltc_render.cl
 # Pixels per work-item of the forward kernel, one per SIMD lane (BRDF_VECTOR_WIDTH of
 # kernels/ltc_render.cl), and its work-group size (global sizes are padded to a multiple of it).
 LANES = 8
-RENDER_LOCAL_SIZE = 16
+RENDER_LOCAL_SIZE = 64
 SCENE_STRIDE = 21
 # Eq. 6's constants: Delta = sigmoid(2 (a cos theta + b)). benchmarks/calibrate_ltc.py finds the
 # objective flat in (a, b) on its 10 training materials (best a = 6, b = -2, 1.21 % vs 1.27 % here),
