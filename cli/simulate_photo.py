@@ -58,6 +58,9 @@ def build_parser() -> Parser:
                    help="photo = exposure x radiance (default 1: the screen's white would read 1.0)")
     p.add_argument("--noise", action=argparse.BooleanOptionalAction, default=True, help="sensor noise (default on)")
     p.add_argument("--noise-seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--supersample", type=_number(int, lambda v: 1 <= v <= 64, "an integer in 1..64"),
+                   help="exact renderer's sub-samples per screen texel axis for the sample (default: its "
+                   "automatic choice, up to 5 for glossy maps and the slowest part; 2 is ~6 x faster)")
     p.add_argument("--quality", type=_number(int, lambda v: 1 <= v <= 100, "1..100"), default=92,
                    help="JPEG quality (default 92)")
     p.add_argument("--truth", help="also write the material's maps to this folder (normal/diffuse/roughness/"
@@ -93,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
             photo = simulate_photo(svbrdf, model.pattern, model.setup, camera,
                                    frame=FrameLayout() if args.frame else None, table_seed=args.table_seed,
                                    exposure=args.exposure, noise=SensorNoise() if args.noise else None,
-                                   seed=args.noise_seed,
+                                   seed=args.noise_seed, sample_supersample=args.supersample,
                                    progress=lambda message: print(f"{message} ...", file=sys.stderr, flush=True))
         except ValueError as exc:  # a camera that sees the horizon, a canvas too large
             from ltcrender.errors import InputError
