@@ -233,8 +233,8 @@ def speed(args, report, acc: dict | None) -> list[bool]:
            "random tensor, with respect to a pattern requiring grad.")
     report("")
     report("| maps | pattern | OpenCL `render` | torch `render_torch` | ratio | target | result "
-           "| max diff image / grad |")
-    report("|---|---|---|---|---|---|---|---|")
+           "| max diff image / grad | error vs float64, image / grad: OpenCL; torch |")
+    report("|---|---|---|---|---|---|---|---|---|")
     step_info = None
     for batch, size, psize, reps in ((8, 128, 256, args.reps), (6, 256, 1024, max(2, args.reps - 2))):
         maps = procedural.generate_batch(procedural.test_seeds(batch), size)
@@ -290,16 +290,30 @@ def speed(args, report, acc: dict | None) -> list[bool]:
         (img_cl, g_cl), (img_t, g_t) = results[ltcrender.render], results[render_torch]
         diff_img = float((img_cl - img_t).abs().max() / img_t.abs().max())
         diff_grad = float((g_cl - g_t).abs().max() / g_t.abs().max())
+        # both float32 renderers against the oracle in float64 (untimed): their own rounding errors
+        p64 = base.double().requires_grad_(True)
+        img64 = render_torch(maps.double(), p64)
+        (img64 * weight.double()).sum().backward()
+        img64, g64 = img64.detach(), p64.grad
+
+        def err(a, b):
+            return float((a.double() - b).abs().max() / b.abs().max())
+
+        errors = (f"{err(img_cl, img64):.1e} / {err(g_cl, g64):.1e}; "
+                  f"{err(img_t, img64):.1e} / {err(g_t, g64):.1e}")
         t_cl, t_torch = statistics.median(timings["cl"]), statistics.median(timings["torch"])
         ratio = t_torch / t_cl
         ok = ratio >= SPEED_RATIO_TARGET
         checks.append(ok)
         report(f"| {batch} x {size}^2 | {psize}^2 | {1e3 * t_cl:.0f} ms | {1e3 * t_torch:.0f} ms | {ratio:.1f}x | "
-               f">= {SPEED_RATIO_TARGET:.0f}x | {'PASS' if ok else 'FAIL'} | {diff_img:.1e} / {diff_grad:.1e} |")
+               f">= {SPEED_RATIO_TARGET:.0f}x | {'PASS' if ok else 'FAIL'} | {diff_img:.1e} / {diff_grad:.1e} | "
+               f"{errors} |")
         if size == 128:
             step_info = (t_cl, statistics.median(timings["net"]), statistics.median(timings["full"]), reps)
     report("")
-    report("(max diff: max |OpenCL - torch| / max |torch| of the image and of the pattern gradient.)")
+    report("(max diff: max |OpenCL - torch| / max |torch| of the image and of the pattern gradient; error vs "
+           "float64: max |x - ref| / max |ref| with ref the torch oracle run in float64, for the OpenCL op and the "
+           "torch oracle, both float32: each one's own rounding error.)")
     report("")
     t_cl, t_net, t_full, reps = step_info
     share = t_cl / t_full

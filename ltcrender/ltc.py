@@ -38,7 +38,7 @@ BIAS_MAX = 2.5
 # at most this many bytes for all of them.
 PARTS_MAX_BYTES = 256 << 20
 # Device buffers are reused between calls (see BufferPool); at most this many bytes wait unused.
-POOL_MAX_BYTES = 1 << 30
+POOL_MAX_BYTES = 256 << 20
 
 
 @dataclass(frozen=True)
