@@ -24,9 +24,11 @@ times ``exposure`` (default 1: expose so that the screen's white would just reac
 range, as the bundled example and :mod:`reconstruct.scene` do), and are divided by it.
 ``exposure="auto"`` instead matches the crop's mean to the mean radiance of the held-out
 procedural materials rendered under the model's pattern: robust to an unknown exposure, but a
-uniformly darker material then comes out with brighter albedo. White balance divides each channel
-by a reference region's mean (grey card or the frame's white paper), rescaled so the region's
-luminance is unchanged: it corrects the colour only, never the exposure.
+uniformly darker material then comes out with brighter albedo. White balance scales each channel so
+a reference region (a grey card, or the frame's white paper) takes the colour a neutral surface has
+*under the pattern* there (:func:`lit_neutral_colour`: the screen's light is coloured, and that
+colour is part of what the network reads), keeping the region's luminance: it corrects the
+camera's colour only, never the exposure.
 """
 
 from __future__ import annotations
@@ -45,6 +47,8 @@ from ltcrender.geometry import CaptureSetup
 
 from .imageio import read_camera_metadata, read_image
 
+# Texels per side of the pattern that lights a white-balance reference (lit_neutral_colour).
+NEUTRAL_PATTERN_TEXELS = 32
 # Rec. 709 luminance weights (linear RGB).
 LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 # Rectify at most this many pixels per side before the area-filtered reduction (bounds memory).
@@ -179,10 +183,45 @@ def region_mean(linear: np.ndarray, box: tuple[float, float, float, float], what
     return mean
 
 
-def white_balance_gains(reference_rgb: np.ndarray) -> np.ndarray:
-    """Per-channel gains making ``reference_rgb`` neutral while keeping its luminance."""
+def white_balance_gains(reference_rgb: np.ndarray, expected_rgb: np.ndarray | None = None) -> np.ndarray:
+    """Per-channel gains turning the observed ``reference_rgb`` into the colour ``expected_rgb`` a
+    neutral surface has there (default grey), keeping the observed luminance."""
     reference_rgb = np.asarray(reference_rgb, np.float64)
-    return float(LUMINANCE @ reference_rgb) / reference_rgb
+    expected = np.ones(3) if expected_rgb is None else np.asarray(expected_rgb, np.float64)
+    if expected.min() <= 0:
+        raise InputError("the white-balance reference receives no light in some colour channel from the pattern")
+    return expected / reference_rgb * float(LUMINANCE @ reference_rgb) / float(LUMINANCE @ expected)
+
+
+def lit_neutral_colour(points: np.ndarray, pattern: torch.Tensor, setup: CaptureSetup) -> np.ndarray:
+    """Mean linear RGB radiance of a white Lambertian surface at ``points`` (``(N, 2)`` normalised
+    sample coordinates on the table) lit by the screen showing ``pattern``: the colour a grey card
+    or white paper *should* have, since the pattern's colour is part of the capture's lighting and
+    white balance must correct only the camera. The pattern is area-reduced to 32 x 32 texels
+    (a diffuse surface's irradiance is smooth in it)."""
+    from ltcrender.exact import render_exact
+
+    pts = np.asarray(points, np.float64) * setup.s
+    world = np.concatenate([pts, np.zeros((len(pts), 1))], 1)[None]  # [1, N, 3]
+    maps = torch.zeros(1, 10, 1, len(pts), dtype=torch.float64)
+    maps[:, 2] = 1.0  # normal +z
+    maps[:, 3:6] = 1.0  # white diffuse
+    maps[:, 6] = 1.0  # roughness (no specular: k_s = 0)
+    reduced = pattern.detach().double()
+    side = max(reduced.shape[-2:])
+    if side > NEUTRAL_PATTERN_TEXELS:
+        k = -(-side // NEUTRAL_PATTERN_TEXELS)
+        reduced = torch.nn.functional.avg_pool2d(reduced[None], k, ceil_mode=True)[0]
+    radiance = render_exact(maps, reduced.float(), setup, supersample=1, points=world)
+    return radiance[0].double().mean(dim=(1, 2)).numpy()
+
+
+def box_points(homography: np.ndarray, box: tuple[float, float, float, float], count: int = 16) -> np.ndarray:
+    """(count^2, 2) normalised sample coordinates of a grid of points in a photo pixel rectangle."""
+    x0, y0, x1, y1 = (float(v) for v in box)
+    u, v = np.meshgrid(np.linspace(x0, x1, count + 2)[1:-1], np.linspace(y0, y1, count + 2)[1:-1])
+    uv1 = np.stack([u.ravel(), v.ravel(), np.ones(u.size)], 1) @ np.linalg.inv(homography).T
+    return uv1[:, :2] / uv1[:, 2:]
 
 
 def exposure_scale(crop: torch.Tensor, exposure: float | str, reference_mean: float | None) -> float:

@@ -28,6 +28,8 @@ from .model import ReconstructionModel
 # The camera found from the marker frame may stand this far (fraction of the screen's distance h)
 # from where the model's geometry puts it before the geometry is refused.
 CAMERA_POSITION_TOLERANCE = 0.1
+# Every how many-th paper point lights the white-balance reference (a few hundred points suffice).
+WHITE_POINT_STRIDE = 8
 
 
 @dataclass
@@ -165,15 +167,19 @@ def paper_mean(linear: np.ndarray, homography: np.ndarray, layout=None) -> np.nd
     return mean
 
 
-def _white_balance(options: RunOptions, picture: photo_mod.Photo, homography: np.ndarray) -> np.ndarray | None:
+def _white_balance(options: RunOptions, picture: photo_mod.Photo, homography: np.ndarray,
+                   model: ReconstructionModel, setup: CaptureSetup) -> np.ndarray | None:
     wb = options.white_balance
     if wb is None:
         return None
     if wb == "frame":
         reference = paper_mean(picture.linear, homography)
+        points = paper_points()[::WHITE_POINT_STRIDE]
     else:
         reference = photo_mod.region_mean(picture.linear, wb, "--white-balance region")
-    return photo_mod.white_balance_gains(reference)
+        points = photo_mod.box_points(homography, wb)
+    expected = photo_mod.lit_neutral_colour(points, model.pattern, setup)
+    return photo_mod.white_balance_gains(reference, expected)
 
 
 @contextlib.contextmanager
@@ -208,7 +214,7 @@ def run_photo(path: str | os.PathLike, out_dir: str | os.PathLike, model: Recons
     with _naming(picture.path):
         homography = _find_sample(options, picture, setup, notes)
         quad = photo_mod.sample_quad(homography)
-        gains = _white_balance(options, picture, homography)
+        gains = _white_balance(options, picture, homography, model, setup)
     timings["detection"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()

@@ -101,3 +101,30 @@ def test_a_real_process_refuses_with_one_line(photos, tmp_path):
     result = _subprocess(str(photos / "truncated.jpg"), "--out", str(tmp_path / "o"))
     _assert_refused(result, "truncated.jpg")
     assert not (tmp_path / "o").exists()
+
+
+def test_the_bundled_example_runs_and_both_finders_agree(tmp_path):
+    import xml.etree.ElementTree as ET
+    from pathlib import Path
+
+    import torch
+
+    from reconstruct import load_model
+    from reconstruct.material_io import load_material
+    from reconstruct.pipeline import RunOptions, run_photo
+
+    example = Path(__file__).resolve().parents[1] / "reconstruct" / "data" / "example_photo.jpg"
+    result = _run(str(example), "--out", str(tmp_path / "fov"))
+    assert result.returncode == 0, result.stderr
+    names = {p.name for p in (tmp_path / "fov").iterdir()}
+    assert {"normal.png", "diffuse.png", "roughness.png", "specular.png", "maps.exr", "rerender.png", "relit.png",
+            "summary.png", "material.mtlx"} <= names
+    for node in ET.parse(tmp_path / "fov" / "material.mtlx").iter():
+        if node.get("name") == "file" and node.get("value"):
+            assert (tmp_path / "fov" / node.get("value")).is_file()
+    model = load_model()
+    fov = run_photo(example, tmp_path / "a", model, RunOptions(mode="fov"))
+    markers = run_photo(example, tmp_path / "b", model, RunOptions(mode="markers", white_balance="frame"))
+    width = 1600
+    assert np.abs(fov.quad - markers.quad).max() < 0.005 * width
+    torch.testing.assert_close(load_material(tmp_path / "a", source="exr"), fov.svbrdf[0], rtol=0, atol=1e-6)

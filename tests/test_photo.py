@@ -123,3 +123,36 @@ def test_exposure_scale():
     assert photo.exposure_scale(crop, "auto", 0.05) == pytest.approx(0.25)
     with pytest.raises(InputError):
         photo.exposure_scale(crop, -1.0, None)
+
+
+def test_lit_neutral_colour_is_the_irradiance_of_a_uniform_screen():
+    # A white Lambertian surface under a uniform screen of colour c has radiance c * E, E the
+    # screen's clamped-cosine polygon integral seen from the point (Lambert's formula).
+    from ltcrender.validation import polygon_cosine_integral
+
+    setup = CaptureSetup()
+    colour = torch.tensor([0.9, 0.5, 0.2])
+    pattern = colour[:, None, None].expand(3, 64, 64).contiguous()
+    points = np.array([[0.0, 0.0], [0.4, -0.3]])
+    for p in points:
+        got = photo.lit_neutral_colour(p[None], pattern, setup)
+        world = np.array([p[0] * setup.s, p[1] * setup.s, 0.0])
+        expected = float(abs(polygon_cosine_integral(setup.light_corners() - world)))
+        np.testing.assert_allclose(got, colour.numpy() * expected, rtol=2e-3)
+
+
+def test_white_balance_undoes_a_camera_tint_but_keeps_the_lights_colour():
+    expected = np.array([0.30, 0.25, 0.05])  # a neutral card under a yellow pattern
+    tint = np.array([1.3, 1.0, 0.6])
+    observed = 0.8 * expected * tint
+    gains = photo.white_balance_gains(observed, expected)
+    balanced = observed * gains
+    np.testing.assert_allclose(balanced / balanced.sum(), expected / expected.sum(), rtol=1e-12)
+    assert photo.LUMINANCE @ balanced == pytest.approx(photo.LUMINANCE @ observed)
+
+
+def test_box_points_unproject_a_pixel_box_through_the_homography():
+    h = photo.homography_from_crop((100, 50, 300, 250))
+    pts = photo.box_points(h, (100, 50, 300, 250), count=4)
+    assert pts.min() > -0.5 and pts.max() < 0.5
+    np.testing.assert_allclose(pts.mean(0), [0.0, 0.0], atol=1e-12)
