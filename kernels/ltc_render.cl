@@ -62,7 +62,10 @@ inline Scene load_scene(__global const real *p)
 
 /* Forward pass. Work-item g renders the LANES pixels p0 .. p0 + LANES - 1 of image b, one per
  * SIMD lane; each image's H * W pixels are padded to plane_pad (a multiple of LANES), and lanes
- * past the image's end compute a copy of its last pixel and store only records. svbrdf: [B, 10, H, W]; image: [B, 3, H, W]; records: [RECORD_STRIDE, B, plane_pad]. */
+ * past the image's end compute a copy of its last pixel and store only records. Every per-pixel
+ * choice is a selection (ltc_shade_terms.h, polygon_terms.h), the table lookup and the texel
+ * loads are gathers. svbrdf: [B, 10, H, W]; image: [B, 3, H, W];
+ * records: [RECORD_STRIDE, B, plane_pad]. */
 __kernel void ltc_render(__global const real *svbrdf, int batch, int height, int width, int plane_pad,
                          __global const real *pyr, __global const int *levels, int n_levels,
                          int texels, __global const real *table, int table_size,
