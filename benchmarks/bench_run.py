@@ -51,17 +51,19 @@ FOV_DEG = 70.0
 JPEG_QUALITY = 90
 MAP_SIZE = 256
 BIG_PHOTO = (4000, 3000)
+PHOTO_SUPERSAMPLE = 2  # exact renderer's sub-samples per screen texel for the photos' samples
 TARGET_RATIO = 1.25
 
 
 def _photo(maps: torch.Tensor, model, seed: int, cache: Path) -> np.ndarray:
-    key = hashlib.sha1(model.pattern.numpy().tobytes() + repr((seed, PHOTO_SIZE, FOV_DEG, MAP_SIZE)).encode())
+    key = hashlib.sha1(model.pattern.numpy().tobytes()
+                       + repr((seed, PHOTO_SIZE, FOV_DEG, MAP_SIZE, PHOTO_SUPERSAMPLE)).encode())
     path = cache / f"photo_{key.hexdigest()[:16]}.npy"
     if path.exists():
         return np.load(path)
     camera = PinholeCamera.looking_down(model.setup, *PHOTO_SIZE, math.radians(FOV_DEG))
     linear = simulate_photo(maps, model.pattern, model.setup, camera, frame=FrameLayout(), table_seed=seed,
-                            seed=seed)
+                            seed=seed, sample_supersample=PHOTO_SUPERSAMPLE)
     path.parent.mkdir(parents=True, exist_ok=True)
     np.save(path, linear)
     return linear
@@ -101,7 +103,8 @@ def accuracy(model, count: int, cache: Path) -> tuple[list[str], dict]:
     photo_ratio = figures["photo"]["average"] / figures["rectified"]["average"]
     jpeg_ratio = figures["jpeg"]["average"] / figures["photo"]["average"]
     lines = [f"{count} held-out procedural materials (seeds {seeds[0]}..{seeds[-1]}), {MAP_SIZE}^2 maps, "
-             f"photos {PHOTO_SIZE[0]} x {PHOTO_SIZE[1]} at {FOV_DEG:g} deg with the marker frame and sensor noise; "
+             f"photos {PHOTO_SIZE[0]} x {PHOTO_SIZE[1]} at {FOV_DEG:g} deg with the marker frame and sensor noise "
+             f"(sample {PHOTO_SUPERSAMPLE}x{PHOTO_SUPERSAMPLE} sub-samples per screen texel); "
              f"model {model.info}.", "",
              "| input | normal | diffuse | roughness | specular | average |", "|---|---|---|---|---|---|",
              _row("rectified (exact render at the model's size)", figures["rectified"]),
