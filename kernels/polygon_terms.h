@@ -33,8 +33,13 @@ inline V3 FN(quad_form_factor)(const V3 *q)
         in[i] = q[i].z >= (real)0;
         u[i] = FN(v3_normalize)(q[i]);
     }
-    V3 zero = FN(v3_make)((T)0, (T)0, (T)0);
-    V3 f = zero;
+    V3 f = FN(v3_make)((T)0, (T)0, (T)0);
+    if (FN(all_lanes)(in[0] && in[1] && in[2] && in[3])) { /* nothing to clip (the general case
+                                                             * adds the same terms and a zero) */
+        for (int i = 0; i < 4; ++i)
+            f = FN(v3_add)(f, FN(edge_integral)(u[i], u[(i + 1) & 3]));
+        return FN(v3_div)(f, (T)TWO_PI_R);
+    }
     /* where the boundary leaves and re-enters z >= 0 (the same point when it never does) */
     V3 leave = FN(v3_make)((T)0, (T)0, (T)1), enter = leave;
     for (int i = 0; i < 4; ++i) {

@@ -8,7 +8,8 @@
  * The generic code only uses the helpers below, component access (.x, .y, .z) and the
  * selection operator `c ? a : b`, which OpenCL C applies per lane when c is a vector (the
  * comparisons of realv give maskv, -1 for true). I holds integers (indices) in each lane; to_real
- * and to_int convert (to_int truncates, as a cast does). */
+ * and to_int convert (to_int truncates, as a cast does); all_lanes(c) tells whether c holds in
+ * every lane. */
 #ifndef VEC3_H
 #define VEC3_H
 /* brdf.h: realv, vloadv, vstorev where BRDF_VECTOR_WIDTH is set */
@@ -24,6 +25,7 @@ inline real3 v3_cross(real3 a, real3 b) { return cross(a, b); }
 inline real v3_length(real3 a) { return length(a); }
 inline real3 v3_normalize(real3 a) { return normalize(a); }
 inline real3 v3_select(int c, real3 a, real3 b) { return c ? a : b; }
+inline int all_lanes(int c) { return c != 0; }
 inline real to_real(int x) { return (real)x; }
 inline int to_int(real x) { return (int)x; }
 
@@ -110,6 +112,8 @@ inline realv3 v3_cross_v(realv3 a, realv3 b)
 }
 inline realv v3_length_v(realv3 a) { return sqrt(v3_dot_v(a, a)); }
 inline realv3 v3_normalize_v(realv3 a) { return v3_scale_v(a, rsqrt(v3_dot_v(a, a))); }
+/* Whether c holds in every lane (uniform branches). */
+inline int all_lanes_v(maskv c) { return all(c); }
 inline realv3 v3_select_v(maskv c, realv3 a, realv3 b)
 {
     return v3_make_v(c ? a.x : b.x, c ? a.y : b.y, c ? a.z : b.z);
