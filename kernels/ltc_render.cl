@@ -190,7 +190,7 @@ inline void scatter_fetches(__global real *dst, __global const int *levels, int 
 }
 
 /* Backward of the fetches, deterministically: work-item `part` of n_parts owns a private
- * pyramid-sized buffer partial[part] and adds the fetch gradients of its own contiguous range of
+ * pyramid-sized buffer partial[part] (zero on entry: pyramid_adjoint_parts leaves it so) and adds the fetch gradients of its own contiguous range of
  * blocks of LANES pixels (as the forward pass renders them) to it in pixel order;
  * pyramid_adjoint_parts (pyramid.cl) then sums the buffers in part order (a gather) and applies
  * the pyramid's adjoint. No atomics, so the result does not depend on scheduling. */
@@ -202,9 +202,7 @@ __kernel void fetch_backward_parts(__global const real *grad_image, __global con
     int part = get_global_id(0);
     if (part >= n_parts)
         return;
-    __global real *dst = partial + (size_t)part * pyramid_size;
-    for (int t = 0; t < pyramid_size; ++t)
-        dst[t] = 0;
+    __global real *dst = partial + (size_t)part * pyramid_size; /* zero on entry */
     int blocks = plane_pad / LANES, total = batch * blocks;
     int chunk = (total + n_parts - 1) / n_parts;
     int end = min(total, (part + 1) * chunk);

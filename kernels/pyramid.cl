@@ -134,8 +134,10 @@ __kernel void pyramid_down_adjoint(__global real *grad, __global const int *leve
 
 /* The backward pass's last step for level k (run from the coarsest level down): grad[k] = the sum
  * of the n_parts pyramid-shaped buffers of partial (in part order) at level k, plus (below the
- * coarsest level) the adjoint of pyramid_down applied to grad[k+1]. */
-__kernel void pyramid_adjoint_parts(__global real *grad, __global const real *partial, int n_parts,
+ * coarsest level) the adjoint of pyramid_down applied to grad[k+1]. Each value of partial read is
+ * set back to zero, so that after all levels the buffers are ready for the next backward pass
+ * (fetch_backward_parts adds to them). */
+__kernel void pyramid_adjoint_parts(__global real *grad, __global real *partial, int n_parts,
                                     int pyramid_size, __global const int *levels, int n_levels, int k)
 {
     Level src = get_level(levels, k);
@@ -151,8 +153,11 @@ __kernel void pyramid_adjoint_parts(__global real *grad, __global const real *pa
          * row, with tap_norm(j) = 1 (see adjoint_gather) */
         if (x0 >= 4 && x0 + LANES + 4 < src.width) {
             realv acc = 0;
-            for (int part = 0; part < n_parts; ++part)
-                acc += vloadv(0, partial + (size_t)part * pyramid_size + start + x0);
+            for (int part = 0; part < n_parts; ++part) {
+                __global real *at = partial + (size_t)part * pyramid_size + start + x0;
+                acc += vloadv(0, at);
+                vstorev((realv)0, 0, at);
+            }
             if (finer) {
                 realv adj = 0;
                 int i0 = ((y + 1) >> 1) - 1;
@@ -190,8 +195,10 @@ __kernel void pyramid_adjoint_parts(__global real *grad, __global const real *pa
         }
         for (int x = x0; x < min(x0 + LANES, src.width); ++x) {
             real acc = 0;
-            for (int part = 0; part < n_parts; ++part)
+            for (int part = 0; part < n_parts; ++part) {
                 acc += partial[(size_t)part * pyramid_size + start + x];
+                partial[(size_t)part * pyramid_size + start + x] = 0;
+            }
             if (finer)
                 acc += adjoint_gather(grad, src, dst, c, y, x);
             grad[start + x] = acc;

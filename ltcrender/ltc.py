@@ -108,8 +108,9 @@ class BufferPool:
     size (or a new one), ``give`` puts one back once nothing queued uses it any more; the oldest
     free buffers are released beyond ``max_bytes``."""
 
-    def __init__(self, max_bytes: int = POOL_MAX_BYTES) -> None:
+    def __init__(self, max_bytes: int = POOL_MAX_BYTES, zeroed: bool = False) -> None:
         self.max_bytes = max_bytes
+        self.zeroed = zeroed  # new buffers are filled with zeros (and must be given back so)
         self._free: list = []  # oldest first
         self._lock = threading.Lock()
 
@@ -119,7 +120,12 @@ class BufferPool:
             for i in range(len(self._free) - 1, -1, -1):
                 if self._free[i].size == nbytes:
                     return self._free.pop(i)
-        return runtime.empty_device(nbytes)
+        buffer = runtime.empty_device(nbytes)
+        if self.zeroed:
+            import pyopencl as cl
+
+            cl.enqueue_fill_buffer(runtime.get_runtime().queue, buffer, np.zeros(1, np.uint8), 0, nbytes)
+        return buffer
 
     def give(self, *buffers) -> None:
         with self._lock:
@@ -130,6 +136,9 @@ class BufferPool:
 
 
 POOL = BufferPool()
+# The backward's per-part buffers: zero when taken, zero again when given back (the last kernel
+# that reads them, pyramid_adjoint_parts, clears what it reads).
+ZEROED_POOL = BufferPool(zeroed=True)
 
 
 def _launch(kernel, global_size: int, *args, local: int = runtime.LOCAL_SIZE) -> None:
@@ -209,7 +218,7 @@ def backward(state: ForwardState, grad_image: np.ndarray) -> np.ndarray:
     size = pyramid_size(layout)
     rt = runtime.get_runtime()
     parts = max(1, min(2 * rt.device.max_compute_units, PARTS_MAX_BYTES // (size * real.itemsize)))
-    partial = POOL.take(parts * size * real.itemsize)
+    partial = ZEROED_POOL.take(parts * size * real.itemsize)
     grad = POOL.take(size * real.itemsize)
     _launch(k["fetch_backward_parts"], parts, runtime.to_device(np.ascontiguousarray(grad_image, real)),
             state.records, np.int32(state.batch), np.int32(state.plane), np.int32(state.plane_pad), state.levels,
@@ -221,5 +230,6 @@ def backward(state: ForwardState, grad_image: np.ndarray) -> np.ndarray:
                 state.levels, np.int32(len(layout)), np.int32(level))
     _, hp, wp = state.pattern_shape
     out = runtime.from_device(grad, np.empty((3, hp, wp), real))  # level 0 leads the buffer; blocking
-    POOL.give(partial, grad)
+    ZEROED_POOL.give(partial)  # every level was read, so all of it is zero again
+    POOL.give(grad)
     return out
