@@ -205,3 +205,11 @@ __kernel void pyramid_adjoint_parts(__global real *grad, __global real *partial,
         }
     }
 }
+
+/* Sets n 32-bit words to zero (new scratch buffers of the backward pass). */
+__kernel void clear_words(__global uint *x, int n)
+{
+    int g = get_global_id(0);
+    if (g < n)
+        x[g] = 0;
+}

@@ -92,7 +92,7 @@ def scene_params(setup: CaptureSetup, opts: LTCOptions) -> np.ndarray:
 def _kernels(precision: str) -> dict:
     import pyopencl as cl
 
-    names = {"pyramid.cl": ((), ("pyramid_down", "pyramid_down_adjoint", "pyramid_adjoint_parts")),
+    names = {"pyramid.cl": ((), ("pyramid_down", "pyramid_down_adjoint", "pyramid_adjoint_parts", "clear_words")),
              "ltc_render.cl": ((("BRDF_VECTOR_WIDTH", str(LANES)),), ("ltc_render", "fetch_backward_parts"))}
     out = {}
     for file, (defines, kernels) in names.items():
@@ -108,23 +108,21 @@ class BufferPool:
     size (or a new one), ``give`` puts one back once nothing queued uses it any more; the oldest
     free buffers are released beyond ``max_bytes``."""
 
-    def __init__(self, max_bytes: int = POOL_MAX_BYTES, zeroed: bool = False) -> None:
+    def __init__(self, max_bytes: int = POOL_MAX_BYTES) -> None:
         self.max_bytes = max_bytes
-        self.zeroed = zeroed  # new buffers are filled with zeros (and must be given back so)
         self._free: list = []  # oldest first
         self._lock = threading.Lock()
 
-    def take(self, nbytes: int):
+    def take(self, nbytes: int, init=None):
+        """A buffer of nbytes; ``init(buffer)`` is called on a new one (not on a reused one)."""
         nbytes = max(int(nbytes), 1)
         with self._lock:
             for i in range(len(self._free) - 1, -1, -1):
                 if self._free[i].size == nbytes:
                     return self._free.pop(i)
         buffer = runtime.empty_device(nbytes)
-        if self.zeroed:
-            import pyopencl as cl
-
-            cl.enqueue_fill_buffer(runtime.get_runtime().queue, buffer, np.zeros(1, np.uint8), 0, nbytes)
+        if init is not None:
+            init(buffer)
         return buffer
 
     def give(self, *buffers) -> None:
@@ -138,12 +136,18 @@ class BufferPool:
 POOL = BufferPool()
 # The backward's per-part buffers: zero when taken, zero again when given back (the last kernel
 # that reads them, pyramid_adjoint_parts, clears what it reads).
-ZEROED_POOL = BufferPool(zeroed=True)
+ZEROED_POOL = BufferPool()
 
 
 def _launch(kernel, global_size: int, *args, local: int = runtime.LOCAL_SIZE) -> None:
     rt = runtime.get_runtime()
     kernel(rt.queue, (runtime.padded(global_size, local),), (local,), *args)
+
+
+def _clear(buffer, precision: str) -> None:
+    """Set a device buffer (a whole number of 32-bit words) to zero."""
+    words = buffer.size // 4
+    _launch(_kernels(precision)["clear_words"], words, buffer, np.int32(words))
 
 
 @dataclass
@@ -218,7 +222,7 @@ def backward(state: ForwardState, grad_image: np.ndarray) -> np.ndarray:
     size = pyramid_size(layout)
     rt = runtime.get_runtime()
     parts = max(1, min(2 * rt.device.max_compute_units, PARTS_MAX_BYTES // (size * real.itemsize)))
-    partial = ZEROED_POOL.take(parts * size * real.itemsize)
+    partial = ZEROED_POOL.take(parts * size * real.itemsize, functools.partial(_clear, precision=opts.precision))
     grad = POOL.take(size * real.itemsize)
     _launch(k["fetch_backward_parts"], parts, runtime.to_device(np.ascontiguousarray(grad_image, real)),
             state.records, np.int32(state.batch), np.int32(state.plane), np.int32(state.plane_pad), state.levels,
