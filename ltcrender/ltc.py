@@ -3,6 +3,16 @@
 Kernels: ``kernels/pyramid.cl`` (the filtered pyramid and its adjoint) and
 ``kernels/ltc_render.cl`` (forward, and the fetches' backward). ``ltcrender.render`` wraps
 these in a ``torch.autograd.Function``; ``ltcrender.torch_ltc`` is the same renderer in torch.
+
+Speed: the forward kernel renders LANES pixels per work-item in SIMD (PoCL does not vectorise the
+float3 code of one pixel per work-item); the per-pixel maths is written once for a scalar and a
+vector type (``kernels/vec3.h``, ``polygon_terms.h``, ``ltc_shade_terms.h``,
+``ltc_table_terms.h``, ``pyramid_taps_terms.h``), with selections instead of branches. Its records
+for the backward are planes of ``batch * plane_pad`` values (each image's pixels padded to a
+multiple of LANES). The backward adds fetch gradients into one private pyramid per part (pixel
+ranges in order, no atomics) and one kernel per level sums the parts and applies the pyramid's
+adjoint, clearing the parts for the next call. Device buffers are reused between calls
+(``BufferPool``): first-touch page faults of fresh scratch buffers cost more than the kernels.
 """
 
 from __future__ import annotations
