@@ -29,3 +29,17 @@ __kernel void probe_quad_integral_v(int blocks, __global const real *quads, __gl
         for (int k = 0; k < 4; ++k)
             out[(size_t)(g * BRDF_VECTOR_WIDTH + l) * 4 + k] = r[k][l];
 }
+
+/* arc_angle (scalar) and arc_angle_v of (s, c) [blocks * width] -> out [2, blocks * width]. */
+__kernel void probe_arc_angle(int blocks, __global const real *s, __global const real *c, __global real *out)
+{
+    int g = get_global_id(0);
+    if (g >= blocks)
+        return;
+    int count = blocks * BRDF_VECTOR_WIDTH;
+    vstorev(arc_angle_v(vloadv(g, s), vloadv(g, c)), g, out);
+    for (int l = 0; l < BRDF_VECTOR_WIDTH; ++l) {
+        int i = g * BRDF_VECTOR_WIDTH + l;
+        out[count + i] = arc_angle(s[i], c[i]);
+    }
+}

@@ -9,6 +9,27 @@
  * polygon (3, 4 or 5 vertices), so the sum is the same; its terms are added in a fixed order
  * (edges 0..3, then the horizon arc). */
 
+/* The angle atan2(s, c) in [0, pi] for s >= 0 (s, c: sine and cosine of an arc, not both zero).
+ * The float build evaluates it inline (Cephes' atanf polynomial on [0, tan(pi/8)] after the usual
+ * reductions, within a few ulp, branch-free), cheaper than the library's atan2 with its special
+ * cases; the double build uses atan2. */
+inline T FN(arc_angle)(T s, T c)
+{
+#if REAL_IS_DOUBLE
+    return atan2(s, c);
+#else
+    T ac = fabs(c);
+    T t = fmin(s, ac) / fmax(s, ac); /* in [0, 1] */
+    M reduce = t > (real)0.414213562373095048802f;
+    T x = reduce ? (t - (real)1) / (t + (real)1) : t;
+    T z = x * x;
+    T r = (((8.05374449538e-2f * z - 1.38776856032e-1f) * z + 1.99777106478e-1f) * z - 3.33329491539e-1f) * z * x + x;
+    r = reduce ? r + (real)0.785398163397448309616f : r;
+    r = s > ac ? (real)1.57079632679489661923f - r : r;
+    return c < (real)0 ? (real)3.14159265358979323846f - r : r;
+#endif
+}
+
 /* Integral over the great-circle arc a -> b of the edge term, as a vector:
  * theta * normalize(b x a) (b x a so that counter-clockwise polygons seen from the origin
  * come out positive). a, b unit; zero for a == b. */
@@ -16,7 +37,7 @@ inline V3 FN(edge_integral)(V3 a, V3 b)
 {
     V3 c = FN(v3_cross)(b, a);
     T s = FN(v3_length)(c);
-    T theta = atan2(s, FN(v3_dot)(a, b));
+    T theta = FN(arc_angle)(s, FN(v3_dot)(a, b));
     /* theta / sin(theta) -> 1 as the edge shrinks */
     return FN(v3_scale)(c, s > REAL_EPS ? theta / s : (T)1);
 }

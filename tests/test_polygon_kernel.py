@@ -335,3 +335,33 @@ def test_vector_version_equals_scalar(precision):
     tol = 1e-13 if precision == "double" else 1e-6
     np.testing.assert_allclose(e_v, e_s, rtol=0, atol=tol)
     np.testing.assert_allclose(f_v, f_s, rtol=0, atol=tol)
+
+
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_arc_angle(precision):
+    """The arc angle atan2(s, c) of the edge integrals (s >= 0; inline in the float build), scalar
+    and SIMD, against numpy: on the unit circle (as the kernels use it), near the reduction
+    boundaries and at other radii."""
+    import pyopencl as cl
+
+    from ltcrender import runtime
+
+    real = runtime.real_dtype(precision)
+    rng = np.random.default_rng(4)
+    phi = np.concatenate([np.linspace(0, np.pi, 4001), rng.uniform(0, np.pi, 4000),
+                          np.pi / 8 + np.linspace(-1e-4, 1e-4, 64), 3 * np.pi / 8 + np.linspace(-1e-4, 1e-4, 64),
+                          np.pi / 2 + np.linspace(-1e-4, 1e-4, 64), [1e-30, np.pi - 1e-7]])
+    radius = np.where(np.arange(phi.size) % 3 == 0, rng.uniform(1e-3, 1e3, phi.size), 1.0)
+    n = -(-phi.size // 8) * 8
+    s = np.resize(np.sin(phi) * radius, n).astype(real)
+    c = np.resize(np.cos(phi) * radius, n).astype(real)
+    out = np.empty(2 * n, real)
+    out_buf = runtime.empty_device(out.nbytes)
+    kernel = cl.Kernel(runtime.get_program("polygon_probes.cl", precision), "probe_arc_angle")
+    kernel(runtime.get_runtime().queue, (runtime.padded(n // 8),), (runtime.LOCAL_SIZE,), np.int32(n // 8),
+           runtime.to_device(s), runtime.to_device(c), out_buf)
+    runtime.from_device(out_buf, out)
+    ref = np.arctan2(s.astype(np.float64), c.astype(np.float64))
+    tol = 1e-15 if precision == "double" else 3e-7
+    np.testing.assert_allclose(out[:n], ref, rtol=0, atol=tol)  # SIMD
+    np.testing.assert_allclose(out[n:], ref, rtol=0, atol=tol)  # scalar
