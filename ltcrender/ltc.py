@@ -4,9 +4,9 @@ Kernels: ``kernels/pyramid.cl`` (the filtered pyramid and its adjoint) and
 ``kernels/ltc_render.cl`` (forward, and the fetches' backward). ``ltcrender.render`` wraps
 these in a ``torch.autograd.Function``; ``ltcrender.torch_ltc`` is the same renderer in torch.
 
-Speed: the forward kernel renders LANES pixels per work-item in SIMD (PoCL does not vectorise the
-float3 code of one pixel per work-item); the per-pixel maths is written once for a scalar and a
-vector type (``kernels/vec3.h``, ``polygon_terms.h``, ``ltc_shade_terms.h``,
+Speed: the forward kernel renders LANES (16 or 8) pixels per work-item in SIMD (PoCL does not
+vectorise the float3 code of one pixel per work-item); the per-pixel maths is written once for a
+scalar and a vector type (``kernels/vec3.h``, ``polygon_terms.h``, ``ltc_shade_terms.h``,
 ``ltc_table_terms.h``, ``pyramid_taps_terms.h``), with selections instead of branches. Its records
 for the backward are planes of ``batch * plane_pad`` values (each image's pixels padded to a
 multiple of LANES). The backward adds fetch gradients into one private pyramid per part (pixel
@@ -30,10 +30,12 @@ from .tables import LTCTable
 
 FETCHES = {"paper": 0, "original": 1}
 RECORD_STRIDE = 12  # kernels/ltc_render.cl
-# Pixels per work-item of the forward kernel, one per SIMD lane (BRDF_VECTOR_WIDTH of
-# kernels/ltc_render.cl), and its work-group size (global sizes are padded to a multiple of it).
-LANES = 8
-RENDER_LOCAL_SIZE = 64
+# Pixels per work-item of the forward kernel and of the backward's steps, one per SIMD lane
+# (BRDF_VECTOR_WIDTH of kernels/ltc_render.cl), per precision: 16 floats fill the AVX-512
+# registers PoCL targets here (a little faster than 8); the double build (tests) keeps 8.
+LANES = {"float": 16, "double": 8}
+# The forward kernel's work-group size (global sizes are padded to a multiple of it).
+RENDER_LOCAL_SIZE = 32
 SCENE_STRIDE = 21
 # Eq. 6's constants: Delta = sigmoid(2 (a cos theta + b)). benchmarks/calibrate_ltc.py finds the
 # objective flat in (a, b) on its 10 training materials (best a = 6, b = -2, 1.21 % vs 1.27 % here),
@@ -103,7 +105,7 @@ def _kernels(precision: str) -> dict:
     import pyopencl as cl
 
     names = {"pyramid.cl": ((), ("pyramid_down", "pyramid_down_adjoint", "pyramid_adjoint_parts", "clear_words")),
-             "ltc_render.cl": ((("BRDF_VECTOR_WIDTH", str(LANES)),), ("ltc_render", "fetch_backward_parts"))}
+             "ltc_render.cl": ((("BRDF_VECTOR_WIDTH", str(LANES[precision])),), ("ltc_render", "fetch_backward_parts"))}
     out = {}
     for file, (defines, kernels) in names.items():
         program = runtime.get_program(file, precision, defines)
@@ -208,9 +210,10 @@ def forward(svbrdf: np.ndarray, pattern: np.ndarray, setup: CaptureSetup, table:
     maps = np.ascontiguousarray(svbrdf, real)
     image = np.empty((b, 3, h, w), real)
     image_buf = POOL.take(image.nbytes)
-    plane_pad = -(-h * w // LANES) * LANES
+    lanes = LANES[opts.precision]
+    plane_pad = -(-h * w // lanes) * lanes
     records = POOL.take(b * plane_pad * RECORD_STRIDE * real.itemsize)
-    _launch(_kernels(opts.precision)["ltc_render"], b * plane_pad // LANES,
+    _launch(_kernels(opts.precision)["ltc_render"], b * plane_pad // lanes,
             runtime.to_device(maps), np.int32(b), np.int32(h), np.int32(w), np.int32(plane_pad), pyr, levels,
             np.int32(len(layout)), np.int32(max(pattern.shape[1:])),
             runtime.to_device(table.packed().astype(real)), np.int32(table.size),
