@@ -74,6 +74,8 @@ def materials(name: str) -> torch.Tensor:
         return grazing_material()
     if name == "small":
         return generate_batch([3], 8)
+    if name == "odd":  # 13 x 11 pixels: not a multiple of the forward kernel's lanes (16 or 8)
+        return generate_batch([4, 9], 13)[:, :, :, :11].contiguous()
     raise AssertionError(name)
 
 
@@ -109,6 +111,7 @@ CASES = (
     + [("grazing", kind, (12, 12), fetch, True, "default") for kind in ("gradient", "texel")
        for fetch in ("paper", "original")]
     # wide enough for the SIMD blocks of the pyramid kernels (away from the levels' borders)
+    + [("odd", "texel", (20, 24), fetch, True, "perturbed") for fetch in ("paper", "original")]
     + [("procedural", "texel", (40, 72), "paper", True, "default"),
        ("procedural", "gradient", (72, 41), "original", False, "perturbed")]
 )
