@@ -362,6 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-write", action="store_true", help="print only, leave BENCHMARKS.md alone")
     parser.add_argument("--benchmarks", type=Path, default=DEFAULT_BENCHMARKS,
                         help="the file to write the section into")
+    parser.add_argument("--note", default="", help="a line on the conditions of the run, written into the section")
     args = parser.parse_args(argv)
 
     lines: list[str] = []
@@ -376,6 +377,8 @@ def main(argv: list[str] | None = None) -> int:
         report(line)
     report("- background load: a training job (`svbrdf-train`) and other engineers' work share these cores, "
            "so absolute times are noisy; compare the ratios, measured side by side")
+    if args.note:
+        report(f"- note: {args.note}")
     report("")
     t0 = time.perf_counter()
     checks = []
