@@ -21,12 +21,13 @@ Example::
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from .fileio import atomic_write
 
 BENCH_PATTERNS = ("constant", "smooth", "step", "noise")
 BENCH_PATTERN_SIZE = 256
@@ -138,13 +139,8 @@ def support_box(g: np.ndarray, mass: float = 0.995, pad: float = 0.25, minimum: 
 
 
 def _save_atomically(fig, out: Path) -> None:
-    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}.png")
-    try:
+    with atomic_write(out) as tmp:
         fig.savefig(tmp, dpi=100, format="png")
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def make_figure(seed: int, pattern_spec: str, size: int, out: Path, pixel: tuple[int, int] | None = None,

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
 
 import numpy as np
 
 from . import validation
+from .fileio import atomic_write
 from .tables import LTCTable
 
 # Cells drawn as lobes: (roughness, view angle in degrees).
@@ -54,11 +54,8 @@ def write_fit_report(path: str | os.PathLike, table: LTCTable, title: str = "") 
             a.axis("off")
     fig.suptitle(title or "LTC fit", fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.png")
     try:
-        fig.savefig(tmp, dpi=90, format="png")
-        os.replace(tmp, path)
+        with atomic_write(path) as tmp:
+            fig.savefig(tmp, dpi=90, format="png")
     finally:
-        tmp.unlink(missing_ok=True)
         plt.close(fig)

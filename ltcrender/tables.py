@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .fileio import atomic_write
 
 FORMAT = "ltc-table/1"
 BRDF = "cook-torrance-ggx-schlick"
@@ -86,19 +87,14 @@ class LTCTable:
         path = Path(path)
         meta = self._full_metadata()
         channels = dict(zip(CHANNELS, self._channel_arrays(), strict=True))
-        tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
-        try:
+        if path.suffix.lower() not in (".exr", ".npz"):
+            raise InputError(f"{path}: table files must end in .exr or .npz")
+        with atomic_write(path) as tmp:
             if path.suffix.lower() == ".exr":
-                _write_exr(tmp, channels, meta)
-            elif path.suffix.lower() == ".npz":
+                _write_exr(Path(tmp), channels, meta)
+            else:
                 with open(tmp, "wb") as f:
                     np.savez(f, metadata=json.dumps(meta), **channels)
-            else:
-                raise InputError(f"{path}: table files must end in .exr or .npz")
-            os.replace(tmp, path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
 
     @classmethod
     def load(cls, path: str | os.PathLike | None = None, masking: str | None = None) -> LTCTable:
