@@ -83,7 +83,7 @@ def accuracy(model, count: int, cache: Path) -> tuple[list[str], dict]:
     size = int(model.info.get("size", 128))
     seeds = procedural.test_seeds(count)
     full = torch.stack([procedural.generate(s, MAP_SIZE) for s in seeds])
-    truth = resample_maps(full, size)
+    truth = torch.stack([resample_maps(m, size) for m in full])
     rectified_pred = predict_batched(model, render_images(truth, model.pattern, model.setup, "exact"))
     photo_pred, jpeg_pred = [], []
     start = time.perf_counter()
