@@ -43,6 +43,7 @@ __all__ = [
     "read_image",
     "read_camera_metadata",
     "write_png",
+    "write_pixels",
     "write_exr",
     "read_exr",
     "EXR_RESERVED_ATTRIBUTES",
@@ -320,15 +321,22 @@ def write_png(path: str | os.PathLike, image: np.ndarray, bits: int = 8) -> None
     h, w, c = codes.shape
     spec = oiio.ImageSpec(w, h, c, oiio.UINT8 if bits == 8 else oiio.UINT16)
     spec.attribute("oiio:UnassociatedAlpha", 1)  # write alpha and colour as given
+    write_pixels(path, codes, spec)
+
+
+def write_pixels(path: str | os.PathLike, pixels: np.ndarray, spec: oiio.ImageSpec) -> None:
+    """Write ``pixels`` (``[H, W, C]``, already in ``spec``'s format) with OpenImageIO, atomically;
+    the format comes from the file's extension, ``spec`` carries its attributes (EXIF, DPI ...).
+    Raises OSError naming the file when the writer cannot be created, opened or written."""
     target = os.fspath(path)
     with atomic_write(target) as tmp:
         out = oiio.ImageOutput.create(tmp)
         if out is None:
-            raise OSError(f"{target}: cannot create a PNG writer ({_one_line(oiio.geterror())})")
+            raise OSError(f"{target}: cannot create an image writer ({_one_line(oiio.geterror())})")
         try:
             if not out.open(tmp, spec):
                 raise OSError(f"{target}: cannot open for writing ({_one_line(out.geterror())})")
-            if not out.write_image(codes):
+            if not out.write_image(pixels):
                 raise OSError(f"{target}: write failed ({_one_line(out.geterror())})")
         finally:
             out.close()

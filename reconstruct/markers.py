@@ -34,7 +34,7 @@ import OpenImageIO as oiio
 from ltcrender.errors import InputError
 
 from .encoding import linear_to_srgb
-from .imageio import atomic_write
+from .imageio import atomic_write, write_pixels
 
 __all__ = [
     "FrameLayout",
@@ -339,15 +339,7 @@ def write_frame(path: str | os.PathLike, layout: FrameLayout | None = None, samp
     spec.attribute("YResolution", float(dpi))
     spec.attribute("ResolutionUnit", "inch")
     spec.attribute("ImageDescription", f"ArUco marker frame for a {sample_mm:g} mm sample; print at {dpi:g} dpi")
-    with atomic_write(target) as tmp:
-        out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, spec):
-            raise OSError(f"{target}: cannot open for writing ({oiio.geterror()})")
-        try:
-            if not out.write_image(codes):
-                raise OSError(f"{target}: write failed ({out.geterror()})")
-        finally:
-            out.close()
+    write_pixels(target, codes, spec)
 
 
 # ------------------------------------------------------------------------------------ detection

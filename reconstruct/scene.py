@@ -54,7 +54,7 @@ from ltcrender.exact import render_exact
 from ltcrender.geometry import CaptureSetup
 
 from .encoding import linear_to_srgb
-from .imageio import atomic_write
+from .imageio import write_pixels
 from .markers import FrameLayout, frame_albedo
 
 __all__ = ["SensorNoise", "table_material", "simulate_photo", "write_photo", "PAPER_ROUGHNESS", "PAPER_SPECULAR"]
@@ -351,15 +351,7 @@ def write_photo(path: str | os.PathLike, linear: np.ndarray, fov_x: float, quali
     spec.attribute("Exif:FocalPlaneYResolution", float(width / (sensor_mm / 10.0)))
     spec.attribute("Compression", f"jpeg:{int(quality)}")
     target = os.fspath(path)
-    with atomic_write(target) as tmp:
-        out = oiio.ImageOutput.create(tmp)
-        if out is None or not out.open(tmp, spec):
-            raise OSError(f"{target}: cannot open for writing ({oiio.geterror()})")
-        try:
-            if not out.write_image(codes):
-                raise OSError(f"{target}: write failed ({out.geterror()})")
-        finally:
-            out.close()
+    write_pixels(target, codes, spec)
 
 
 if __name__ == "__main__":  # python -m reconstruct.scene: the command lives with the other commands

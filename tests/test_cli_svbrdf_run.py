@@ -4,19 +4,8 @@ import subprocess
 import sys
 
 import numpy as np
-import OpenImageIO as oiio
 import pytest
-
-
-def _write(path, pixels: np.ndarray, attributes: dict | None = None) -> None:
-    h, w, c = pixels.shape
-    spec = oiio.ImageSpec(w, h, c, oiio.UINT8)
-    for key, value in (attributes or {}).items():
-        spec.attribute(key, value)
-    out = oiio.ImageOutput.create(str(path))
-    assert out.open(str(path), spec)
-    out.write_image(pixels)
-    out.close()
+from image_files import write_image
 
 
 def _subprocess(*args: str) -> subprocess.CompletedProcess:
@@ -51,11 +40,11 @@ def photos(tmp_path_factory):
     folder = tmp_path_factory.mktemp("photos")
     rng = np.random.default_rng(0)
     good = folder / "good.jpg"
-    _write(good, rng.integers(0, 255, (300, 400, 3), dtype=np.uint8), {"Exif:FocalLengthIn35mmFilm": 24})
+    write_image(good, rng.integers(0, 255, (300, 400, 3), dtype=np.uint8), {"Exif:FocalLengthIn35mmFilm": 24})
     data = good.read_bytes()
     (folder / "truncated.jpg").write_bytes(data[: len(data) // 3])
-    _write(folder / "grey.png", np.zeros((300, 400, 1), np.uint8))
-    _write(folder / "nofov.png", np.zeros((300, 400, 3), np.uint8))
+    write_image(folder / "grey.png", np.zeros((300, 400, 1), np.uint8))
+    write_image(folder / "nofov.png", np.zeros((300, 400, 3), np.uint8))
     (folder / "adir").mkdir()
     return folder
 

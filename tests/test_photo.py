@@ -4,26 +4,14 @@ import math
 
 import cv2
 import numpy as np
-import OpenImageIO as oiio
 import pytest
 import torch
+from image_files import write_image
 
 from ltcrender import CaptureSetup
 from ltcrender.camera import PinholeCamera, sample_in_image
 from ltcrender.errors import InputError
 from reconstruct import photo
-
-
-def _write(path, pixels: np.ndarray, attributes: dict | None = None) -> None:
-    fmt = oiio.UINT8 if pixels.dtype == np.uint8 else oiio.FLOAT
-    h, w, c = pixels.shape
-    spec = oiio.ImageSpec(w, h, c, fmt)
-    for key, value in (attributes or {}).items():
-        spec.attribute(key, value)
-    out = oiio.ImageOutput.create(str(path))
-    assert out.open(str(path), spec)
-    out.write_image(pixels)
-    out.close()
 
 
 def test_crop_homography_maps_the_square_to_the_box_in_map_orientation():
@@ -78,7 +66,7 @@ def test_check_inside_refuses_a_sample_outside_the_photo():
 def test_read_photo_decodes_srgb_and_reads_the_exif_fov(tmp_path):
     pixels = np.full((30, 40, 3), 188, np.uint8)  # sRGB 188/255 is linear 0.5 (to 3 digits)
     path = tmp_path / "p.jpg"
-    _write(path, pixels, {"Exif:FocalLengthIn35mmFilm": 36})
+    write_image(path, pixels, {"Exif:FocalLengthIn35mmFilm": 36})
     result = photo.read_photo(path)
     assert result.linear.shape == (30, 40, 3)
     assert result.linear.mean() == pytest.approx(0.5, abs=0.01)
@@ -89,7 +77,7 @@ def test_read_photo_decodes_srgb_and_reads_the_exif_fov(tmp_path):
 
 def test_read_photo_takes_exif_orientation_into_the_fov(tmp_path):
     path = tmp_path / "r.jpg"
-    _write(path, np.zeros((30, 40, 3), np.uint8),
+    write_image(path, np.zeros((30, 40, 3), np.uint8),
            {"Orientation": 6, "Exif:FocalLength": 4.0, "Exif:FocalPlaneXResolution": 1000.0,
             "Exif:FocalPlaneYResolution": 500.0, "Exif:FocalPlaneResolutionUnit": 4})
     result = photo.read_photo(path)
@@ -100,11 +88,11 @@ def test_read_photo_takes_exif_orientation_into_the_fov(tmp_path):
 
 def test_read_photo_refuses_grey_images_and_keeps_linear_exr(tmp_path):
     grey = tmp_path / "g.png"
-    _write(grey, np.zeros((8, 8, 1), np.uint8))
+    write_image(grey, np.zeros((8, 8, 1), np.uint8))
     with pytest.raises(InputError, match="one-channel"):
         photo.read_photo(grey)
     exr = tmp_path / "l.exr"
-    _write(exr, np.full((8, 8, 3), 2.5, np.float32))
+    write_image(exr, np.full((8, 8, 3), 2.5, np.float32))
     result = photo.read_photo(exr)
     assert np.allclose(result.linear, 2.5) and result.fov_x is None
 
