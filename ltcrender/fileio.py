@@ -11,6 +11,9 @@ import contextlib
 import os
 import secrets
 from collections.abc import Iterator
+from pathlib import Path
+
+from .errors import InputError
 
 
 def _temp_path(path: str) -> str:
@@ -57,3 +60,15 @@ def atomic_write(path: str | os.PathLike, fsync: bool = True) -> Iterator[str]:
     except BaseException:
         _remove_quietly(tmp)
         raise
+
+
+def output_folder(out: str | os.PathLike) -> Path:
+    """``out``, created if needed; InputError if it cannot be created or written."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{out}: cannot create the output folder ({exc.strerror})") from None
+    if not os.access(out, os.W_OK):
+        raise InputError(f"{out}: output folder is not writable")
+    return out

@@ -38,6 +38,7 @@ import torch
 
 import ltcrender
 from ltcrender.errors import InputError
+from ltcrender.fileio import output_folder
 from ltcrender.geometry import CaptureSetup
 
 from . import procedural
@@ -459,18 +460,6 @@ def write_perturb(sweep: PerturbSweep, out: str | os.PathLike) -> list[Path]:
     _write_text(paths[0], _csv_text(PERTURB_FIELDS, sweep.rows))
     perturb_figure(sweep, paths[1])
     return paths
-
-
-def output_folder(out: str | os.PathLike) -> Path:
-    """``out``, created if needed; InputError if it cannot be created or written."""
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{out}: cannot create the output folder ({exc.strerror})") from None
-    if not os.access(out, os.W_OK):
-        raise InputError(f"{out}: output folder is not writable")
-    return out
 
 
 def read_csv(path: str | os.PathLike) -> list[dict]:

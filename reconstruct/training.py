@@ -25,6 +25,7 @@ import torch.distributed as dist
 
 import ltcrender
 from ltcrender.errors import InputError
+from ltcrender.fileio import output_folder
 from ltcrender.geometry import CaptureSetup
 
 from . import losses, patterns, procedural
@@ -410,12 +411,7 @@ def train(config: TrainConfig, resume: bool = False,
     trainer = Trainer(config)
     out = trainer.out
     if trainer.rank == 0:
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"{out}: cannot create the output folder ({exc.strerror})") from None
-        if not os.access(out, os.W_OK):
-            raise InputError(f"{out}: output folder is not writable")
+        output_folder(out)
         (out / "config.toml").write_text(config.to_toml())
     checkpoint = out / "checkpoint.pt"
     if resume and checkpoint.exists():
