@@ -39,21 +39,4 @@ inline real3 mat3_mul(const real *m, real3 v)
                    m[6] * v.x + m[7] * v.y + m[8] * v.z);
 }
 
-/* Orthonormal frame around unit n with the view direction v in the xz-plane (x >= 0).
- * Returns the local coordinates of w. Used wherever the LTC local frame is needed. */
-inline real3 to_view_frame(real3 n, real3 v, real3 w)
-{
-    real3 t = v - n * dot(n, v);
-    real len = length(t);
-    real3 x_axis;
-    if (len > (real)1e-6) {
-        x_axis = t / len;
-    } else { /* view along the normal: any tangent works, the lobe is isotropic */
-        real3 a = fabs(n.x) < (real)0.9 ? (real3)(1, 0, 0) : (real3)(0, 1, 0);
-        x_axis = normalize(cross(a, n));
-    }
-    real3 y_axis = cross(n, x_axis);
-    return (real3)(dot(w, x_axis), dot(w, y_axis), dot(w, n));
-}
-
 #endif

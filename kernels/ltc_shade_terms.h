@@ -3,22 +3,6 @@
  * guard. Every per-lane choice is a selection, so that lanes never branch apart (branches only
  * skip work that no lane needs). */
 
-/* The shading frame of unit normal n with the view direction v in its xz-plane (x >= 0), as
- * common.h's to_view_frame builds it: x and y axes (the z axis is n). */
-inline void FN(view_frame)(V3 n, V3 v, V3 *x_axis, V3 *y_axis)
-{
-    V3 t = FN(v3_sub)(v, FN(v3_scale)(n, FN(v3_dot)(n, v)));
-    T len = FN(v3_length)(t);
-    M tilted = len > (real)1e-6;
-    if (FN(all_lanes)(tilted)) {
-        *x_axis = FN(v3_div)(t, len);
-    } else { /* view along the normal: any tangent works, the lobe is isotropic */
-        V3 a = FN(v3_select)(fabs(n.x) < (real)0.9, FN(v3_make)((T)1, (T)0, (T)0), FN(v3_make)((T)0, (T)1, (T)0));
-        *x_axis = FN(v3_select)(tilted, FN(v3_div)(t, len), FN(v3_normalize)(FN(v3_cross)(a, n)));
-    }
-    *y_axis = FN(v3_cross)(n, *x_axis);
-}
-
 /* Texture coordinates (u along e1 = q1 - q0, v along e2 = q3 - q0) of a point p of the
  * quad's plane, through *u and *v. */
 inline void FN(plane_uv)(const V3 *q, V3 p, T *u, T *v)

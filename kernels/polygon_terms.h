@@ -9,6 +9,23 @@
  * polygon (3, 4 or 5 vertices), so the sum is the same; its terms are added in a fixed order
  * (edges 0..3, then the horizon arc). */
 
+/* The shading frame of unit normal n with the view direction v in its xz-plane (x >= 0),
+ * the frame every polygon is integrated in: x and y axes (the z axis is n). A view along n
+ * takes any tangent (the lobe is isotropic). */
+inline void FN(view_frame)(V3 n, V3 v, V3 *x_axis, V3 *y_axis)
+{
+    V3 t = FN(v3_sub)(v, FN(v3_scale)(n, FN(v3_dot)(n, v)));
+    T len = FN(v3_length)(t);
+    M tilted = len > (real)1e-6;
+    if (FN(all_lanes)(tilted)) {
+        *x_axis = FN(v3_div)(t, len);
+    } else { /* view along the normal: any tangent works, the lobe is isotropic */
+        V3 a = FN(v3_select)(fabs(n.x) < (real)0.9, FN(v3_make)((T)1, (T)0, (T)0), FN(v3_make)((T)0, (T)1, (T)0));
+        *x_axis = FN(v3_select)(tilted, FN(v3_div)(t, len), FN(v3_normalize)(FN(v3_cross)(a, n)));
+    }
+    *y_axis = FN(v3_cross)(n, *x_axis);
+}
+
 /* The angle atan2(s, c) in [0, pi] for s >= 0 (s, c: sine and cosine of an arc, not both zero).
  * The float build evaluates it inline (Cephes' atanf polynomial on [0, tan(pi/8)] after the usual
  * reductions, within a few ulp, branch-free), cheaper than the library's atan2 with its special

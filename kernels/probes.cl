@@ -1,5 +1,5 @@
 /* Test-only kernels: each exposes one function of the shared headers (brdf.h, polygon.h,
- * common.h) so that tests can compare it with independent numpy code (tests/kernel_probes.py).
+ * polygon_terms.h) so that tests can compare it with independent numpy code (tests/kernel_probes.py).
  * One work-item per input; the host pads the global size to a multiple of the work-group size
  * and passes the true count n, so padded work-items return without touching memory.
  * Arrays are row-major: a [n, 3] array of directions is 3 consecutive reals per item.
@@ -96,12 +96,14 @@ __kernel void probe_quad_integral(int count, __global const real *quads, __globa
     out[4 * g + 3] = ff.z;
 }
 
-/* to_view_frame(n, v, w) -> out [n, 3] (common.h). */
+/* w in view_frame(n, v) -> out [n, 3] (polygon_terms.h, the renderer's shading frame). */
 __kernel void probe_view_frame(int count, __global const real *n, __global const real *v,
                                __global const real *w, __global real *out)
 {
     int g = get_global_id(0);
     if (g >= count)
         return;
-    vstore3(to_view_frame(vload3(g, n), vload3(g, v), vload3(g, w)), g, out);
+    real3 x_axis, y_axis, normal = vload3(g, n), dir = vload3(g, w);
+    view_frame(normal, vload3(g, v), &x_axis, &y_axis);
+    vstore3((real3)(dot(dir, x_axis), dot(dir, y_axis), dot(dir, normal)), g, out);
 }

@@ -98,7 +98,8 @@ def quad_integral(quads, precision="double") -> tuple[np.ndarray, np.ndarray]:
 
 
 def view_frame(n, v, w, precision="double") -> np.ndarray:
-    """``to_view_frame(n, v, w)`` of common.h: [k, 3] each -> local coordinates of w [k, 3]."""
+    """``w`` in ``view_frame(n, v)`` of polygon_terms.h (the renderer's shading frame): [k, 3] each ->
+    local coordinates of w [k, 3]."""
     n, v, w = _rows(n, 3), _rows(v, 3), _rows(w, 3)
     k = len(n)
     return _run("probe_view_frame", k, [n, v, w], (k, 3), precision, "height-correlated")
