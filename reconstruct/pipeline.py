@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from ltcrender.camera import PinholeCamera
 from ltcrender.errors import InputError
 from ltcrender.geometry import CaptureSetup
 
@@ -76,8 +77,7 @@ def capture_setup(model: ReconstructionModel, options: RunOptions) -> CaptureSet
 def camera_from_homography(homography: np.ndarray, width: int, height: int, fov_x: float) -> np.ndarray:
     """The pinhole's position in normalised sample units ((3,), z up) from the plane homography of
     normalised sample coordinates and the camera's intrinsics (``K^-1 H ~ [r1 r2 t]``)."""
-    f = width / 2 / math.tan(fov_x / 2)
-    k = np.array([[f, 0.0, width / 2], [0.0, f, height / 2], [0.0, 0.0, 1.0]])
+    k = PinholeCamera((0.0, 0.0, 0.0), np.eye(3), width, height, fov_x).intrinsics()  # pose unused
     m = np.linalg.solve(k, np.asarray(homography, np.float64))
     m = m / math.sqrt(np.linalg.norm(m[:, 0]) * np.linalg.norm(m[:, 1]))
     if m[2, 2] < 0:  # the sample's centre must lie in front of the camera
