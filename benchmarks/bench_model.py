@@ -24,7 +24,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from ltcrender.exact import render_point_light  # noqa: E402
-from ltcrender.render import render  # noqa: E402
 from reconstruct import load_model, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
 from reconstruct.metrics import image_rmse, map_rmse  # noqa: E402
@@ -50,11 +49,11 @@ def main() -> None:
     if cache.exists():
         exact = torch.load(cache, weights_only=True)
     else:
-        exact = render_images(maps, model.pattern, model.setup, "exact")
+        exact = render_images(maps, model.pattern, model.setup, "exact", kind=model.pattern_kind)
         cache.parent.mkdir(parents=True, exist_ok=True)
         torch.save(exact, cache)
     exact_seconds = time.perf_counter() - start
-    online = render(maps, model.pattern, model.setup)
+    online = render_images(maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
     pred_exact = predict_batched(model, exact)
     pred_online = predict_batched(model, online)
     rows = []

@@ -36,12 +36,11 @@ import cv2
 import numpy as np
 import torch
 
-import ltcrender
 from ltcrender.errors import InputError
 from ltcrender.fileio import output_folder
 from ltcrender.geometry import CaptureSetup
 
-from . import procedural
+from . import patterns, procedural
 from .encoding import MAP_SLICES, NORMAL, SVBRDF_CHANNELS, encode_svbrdf, linear_to_srgb
 from .imageio import atomic_write, write_png
 from .material_io import EXR_FILE, PNG_FILES, load_material
@@ -184,13 +183,15 @@ def load_materials(spec: str, size: int, limit: int | None = None) -> list[Mater
 
 
 def render_images(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup, renderer: str = "exact",
-                  progress: Callable[[int], None] | None = None) -> torch.Tensor:
-    """``maps [B, 10, H, W]`` rendered one material at a time (progress per image) -> ``[B, 3, H, W]``."""
+                  progress: Callable[[int], None] | None = None, kind: str = "learned") -> torch.Tensor:
+    """``maps [B, 10, H, W]`` rendered one material at a time (progress per image) -> ``[B, 3, H, W]``;
+    ``kind`` is the model's pattern kind (``"point"``: the point-light baseline, see
+    :func:`patterns.render_under`)."""
     if renderer not in RENDERERS:
         raise ValueError(f"renderer: expected one of {RENDERERS}, got {renderer!r}")
     out = []
     for i in range(len(maps)):
-        out.append(ltcrender.render(maps[i:i + 1].contiguous(), pattern.detach(), setup, method=renderer))
+        out.append(patterns.render_under(maps[i:i + 1].contiguous(), pattern.detach(), setup, kind, renderer))
         if progress:
             progress(i + 1)
     return torch.cat(out)
@@ -248,9 +249,10 @@ def evaluate(model: ReconstructionModel, materials: Sequence[Material], renderer
     def step(offset: int) -> Callable[[int], None] | None:
         return (lambda done: progress(offset + done, 2 * n)) if progress else None
 
-    inputs = render_images(maps, model.pattern, model.setup, renderer, step(0))
+    kind = model.pattern_kind
+    inputs = render_images(maps, model.pattern, model.setup, renderer, step(0), kind)
     predictions = predict_batched(model, inputs)
-    rerenders = render_images(predictions, model.pattern, model.setup, renderer, step(n))
+    rerenders = render_images(predictions, model.pattern, model.setup, renderer, step(n), kind)
     rows = [material_figures(m.name, maps[i:i + 1], inputs[i:i + 1], predictions[i:i + 1], rerenders[i:i + 1])
             for i, m in enumerate(materials)]
     return Evaluation(rows, mean_row(rows), map_rmse(predictions, maps), maps, inputs, predictions, rerenders,
@@ -315,7 +317,7 @@ def perturb_sweep(model: ReconstructionModel, materials: Sequence[Material], ren
         per_material = []
         for i in range(len(materials)):
             setup = model.setup if kind == "zero" else perturbed_setup(model.setup, kind, value, draws[i])
-            image = ltcrender.render(maps[i:i + 1], model.pattern.detach(), setup, method=renderer)
+            image = patterns.render_under(maps[i:i + 1], model.pattern.detach(), setup, model.pattern_kind, renderer)
             per_material.append(map_rmse(model.predict(image), maps[i:i + 1]))
             done += 1
             if progress:

@@ -53,6 +53,12 @@ class ReconstructionModel:
         self.setup = setup
         self.info = info or {}
 
+    @property
+    def pattern_kind(self) -> str:
+        """What lit the training images: ``"learned"``, a fixed kind of ``patterns.FIXED_PATTERNS``
+        (``"point"``: the point light, ``pattern`` is then black) or ``"picked:PATH"``."""
+        return str(self.info.get("pattern_kind", "learned"))
+
     @torch.no_grad()
     def predict(self, image: torch.Tensor) -> torch.Tensor:
         """``image [B, 3, H, W]`` linear radiance as ``ltcrender.render`` returns it ->

@@ -4,7 +4,9 @@ The learned pattern is ``sigmoid(logits)``, so it always lies in (0, 1) and grad
 have to be clipped; zero logits are the paper's uniform grey start (0.5). Fixed patterns
 (Table 2): constant, linear light (a bright bar across the screen), step edge (Wang et al.
 2011), point light (a point source at the screen's centre, rendered with the point-light
-renderer), and a picked pattern read from an image.
+renderer), and a picked pattern read from an image (:func:`hand_picked_pattern` makes the one
+the ablation uses: low-frequency RGB variation plus high-frequency detail, as the paper describes
+its hand-picked pattern).
 """
 
 from __future__ import annotations
@@ -12,9 +14,14 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+import ltcrender
+
 FIXED_PATTERNS = ("constant", "linear", "step", "point")
+ABLATION_PATTERNS = ("learned", "constant", "linear", "step", "point", "picked")
 LINEAR_LIGHT_WIDTH = 1 / 16  # fraction of the screen width lit by the linear light
 POINT_LIGHT_INTENSITY = 0.25  # radiant intensity of the point light, matched to the screen's power
+PICKED_STRIPES = 8  # periods of the picked pattern's high-frequency stripes across the screen
+PICKED_STRIPE_DEPTH = 0.3  # their modulation depth
 
 
 def logits_from_pattern(pattern: torch.Tensor, eps: float = 1e-4) -> torch.Tensor:
@@ -53,3 +60,35 @@ def read_pattern(path: str, size: int) -> torch.Tensor:
         image = np.repeat(image, 3, axis=2)
     image = cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
     return torch.from_numpy(np.clip(image, 0, 1).transpose(2, 0, 1).copy()).float()
+
+
+def hand_picked_pattern(size: int) -> torch.Tensor:
+    """``[3, size, size]`` in [0, 1]: the ablation's hand-picked RGB pattern.
+
+    Low frequencies give each channel its own gradient (red rises left to right, green top to
+    bottom, blue falls from the centre outwards), so that a highlight's colour tells where on the
+    screen it comes from; stripes at :data:`PICKED_STRIPES` periods, crossed in the two diagonal
+    directions, add the high frequencies."""
+    x = (torch.arange(size, dtype=torch.float64) + 0.5) / size
+    v, u = torch.meshgrid(x, x, indexing="ij")
+    radius = torch.sqrt((u - 0.5) ** 2 + (v - 0.5) ** 2) / 0.5 ** 0.5
+    low = torch.stack([u, v, 1 - radius])
+    stripes = torch.stack([torch.cos(2 * torch.pi * PICKED_STRIPES * (u + v)),
+                           torch.cos(2 * torch.pi * PICKED_STRIPES * (u - v)),
+                           torch.cos(2 * torch.pi * PICKED_STRIPES * u)])
+    pattern = (0.15 + 0.7 * low) * (1 + PICKED_STRIPE_DEPTH * stripes)
+    return pattern.clamp(0, 1).float()
+
+
+def render_under(maps: torch.Tensor, pattern: torch.Tensor, setup: ltcrender.CaptureSetup, kind: str = "learned",
+                 method: str = "ltc") -> torch.Tensor:
+    """The capture of ``maps [B, 10, H, W]`` under a pattern of the given kind -> ``[B, 3, H, W]``.
+
+    ``kind == "point"`` is the paper's point-light baseline: a point source at the screen's centre
+    (physically based, so ``method`` does not apply) instead of the black screen that stands for it
+    in ``pattern``; every other kind is ``ltcrender.render(maps, pattern, setup, method)``."""
+    if kind == "point":
+        from ltcrender.exact import render_point_light
+
+        return render_point_light(maps, setup.light_center(), POINT_LIGHT_INTENSITY * setup.intensity, setup)
+    return ltcrender.render(maps, pattern, setup, method=method)

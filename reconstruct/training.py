@@ -23,7 +23,6 @@ import tomllib
 import torch
 import torch.distributed as dist
 
-import ltcrender
 from ltcrender.errors import InputError
 from ltcrender.fileio import output_folder
 from ltcrender.geometry import CaptureSetup
@@ -258,12 +257,7 @@ class Trainer:
             intensity=float(s.intensity * max(0.2, 1 + rng.normal(0, c.perturb_intensity))))
 
     def render(self, maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
-        if self.config.pattern == "point":
-            from ltcrender.exact import render_point_light
-
-            return render_point_light(maps, setup.light_center(), patterns.POINT_LIGHT_INTENSITY * setup.intensity,
-                                      setup)
-        return ltcrender.render(maps, pattern, setup)
+        return patterns.render_under(maps, pattern, setup, self.config.pattern)
 
     def add_noise(self, image: torch.Tensor, step: int) -> torch.Tensor:
         if not self.config.noise:

@@ -1,0 +1,217 @@
+"""The paper's Table 2 ablation: the same network trained under each light pattern.
+
+One run per pattern of ``patterns.ABLATION_PATTERNS`` (learned, constant, linear light, step
+edge, point light, hand-picked RGB), identical otherwise (``configs/ablation.toml``: network,
+steps, data, seed). Runs are ``svbrdf-train ... --resume`` subprocesses, ``--parallel`` at a time,
+each on one core (two one-core runs do 1.6x the work of one two-core run here); a finished run is
+not trained again, an interrupted one resumes from its checkpoint. Each model is then scored on
+held-out procedural materials rendered by the *exact* renderer under its own pattern (the point
+light by the point-light renderer), as ``bench_model.py`` does, and on online (LTC) inputs.
+
+Writes ``OUT/ablation.csv``, ``OUT/ablation.png`` (each pattern, one material's input and
+predicted maps under it) and the ``<!-- ablation -->`` section of BENCHMARKS.md.
+
+    python benchmarks/ablation.py [--config configs/ablation.toml] [--out runs/ablation] [--parallel 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from bench_model import RELIGHT_INTENSITY, RELIGHT_POSITIONS
+from benchmarks_md import write_section
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from ltcrender.exact import render_point_light  # noqa: E402
+from reconstruct import load_model, patterns, procedural  # noqa: E402
+from reconstruct.encoding import MAP_SLICES, encode_svbrdf, linear_to_srgb  # noqa: E402
+from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
+from reconstruct.imageio import write_exr, write_png  # noqa: E402
+from reconstruct.metrics import image_rmse, map_rmse  # noqa: E402
+from reconstruct.training import load_config  # noqa: E402
+
+PICKED_FILE = "picked_pattern.exr"
+LABELS = {"learned": "learned", "constant": "constant", "linear": "linear light", "step": "step edge",
+          "point": "point light", "picked": "hand-picked"}
+FIGURE_TILE = 128
+
+
+def pattern_argument(name: str, out: Path, size: int) -> str:
+    """The ``--pattern`` value of a run; the hand-picked pattern is written once as linear EXR."""
+    if name != "picked":
+        return name
+    path = out / PICKED_FILE
+    if not path.exists():
+        pattern = patterns.hand_picked_pattern(size)
+        write_exr(path, {c: pattern[i].numpy() for i, c in enumerate("RGB")})
+    return f"picked:{path}"
+
+
+def finished_steps(run: Path) -> int:
+    try:
+        return int(load_model(run / "model.pt").info.get("steps", 0))
+    except Exception:  # no model yet, or one being written
+        return 0
+
+
+def train_all(args: argparse.Namespace, steps: int, pattern_size: int) -> float:
+    """Train (or resume) every run that has not reached ``steps``; returns the wall time."""
+    env = dict(os.environ, POCL_MAX_PTHREAD_COUNT="1", OMP_NUM_THREADS="1")
+    queue = [n for n in patterns.ABLATION_PATTERNS if finished_steps(args.out / n) < steps]
+    running: list[tuple[str, subprocess.Popen]] = []
+    start = time.perf_counter()
+    while queue or running:
+        while queue and len(running) < args.parallel:
+            name = queue.pop(0)
+            run = args.out / name
+            run.mkdir(parents=True, exist_ok=True)
+            cmd = [sys.executable, "-m", "cli.svbrdf_train", "--config", str(args.config), "--out", str(run),
+                   "--pattern", pattern_argument(name, args.out, pattern_size), "--resume"]
+            log = open(run / "train.log", "a")
+            log.write(f"\n$ {' '.join(cmd)}\n")
+            log.flush()
+            running.append((name, subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)))
+            print(f"training {name} -> {run}", flush=True)
+        time.sleep(5)
+        for item in list(running):
+            name, proc = item
+            if proc.poll() is not None:
+                running.remove(item)
+                if proc.returncode:
+                    raise SystemExit(f"ablation: training {name} failed (exit {proc.returncode}), "
+                                     f"see {args.out / name / 'train.log'}")
+                print(f"finished {name} ({time.perf_counter() - start:.0f} s)", flush=True)
+    return time.perf_counter() - start
+
+
+def exact_inputs(model, maps: torch.Tensor, seeds: list[int], cache: Path) -> torch.Tensor:
+    key = hashlib.sha1(model.pattern.numpy().tobytes() + repr((seeds, model.pattern_kind.split(":")[0],
+                       tuple(maps.shape), model.setup.to_dict())).encode()).hexdigest()[:16]
+    path = cache / f"ablation_exact_{key}.pt"
+    if path.exists():
+        return torch.load(path, weights_only=True)
+    images = render_images(maps, model.pattern, model.setup, "exact", kind=model.pattern_kind)
+    cache.mkdir(parents=True, exist_ok=True)
+    torch.save(images, path)
+    return images
+
+
+def evaluate_run(name: str, run: Path, maps: torch.Tensor, seeds: list[int], cache: Path) -> dict:
+    model = load_model(run / "model.pt")
+    exact = exact_inputs(model, maps, seeds, cache)
+    online = render_images(maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
+    pred = predict_batched(model, exact)
+    m = map_rmse(pred, maps)
+    relit = [image_rmse(render_point_light(pred, pos, RELIGHT_INTENSITY, model.setup),
+                        render_point_light(maps, pos, RELIGHT_INTENSITY, model.setup)) for pos in RELIGHT_POSITIONS]
+    online_avg = map_rmse(predict_batched(model, online), maps)["average"]
+    validation = list(csv.DictReader(open(run / "validation.csv")))
+    return {"pattern": name, **{k: m[k] for k in ("normal", "diffuse", "roughness", "specular", "average")},
+            "relit": sum(relit) / len(relit), "online_average": online_avg,
+            "validation_average": float(validation[-1]["average"]) if validation else float("nan"),
+            "steps": int(model.info.get("steps", 0)), "_pattern": model.pattern, "_input": exact, "_pred": pred,
+            "_kind": model.pattern_kind}
+
+
+def _tile(chw: torch.Tensor) -> np.ndarray:
+    img = chw.expand(3, -1, -1).permute(1, 2, 0).clamp(0, 1).numpy()
+    img = cv2.resize(img, (FIGURE_TILE, FIGURE_TILE), interpolation=cv2.INTER_AREA if img.shape[0] > FIGURE_TILE
+                     else cv2.INTER_NEAREST)
+    return img
+
+
+def _text(width: int, text: str, height: int = 20) -> np.ndarray:
+    strip = np.full((height, width, 3), 255, np.uint8)
+    cv2.putText(strip, text, (4, height - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    return strip.astype(np.float32) / 255
+
+
+def figure(rows: list[dict], maps: torch.Tensor, index: int, path: Path) -> None:
+    """A row per pattern: pattern | input (sRGB, scaled to its 99th percentile) | predicted maps;
+    the first row holds the ground truth."""
+    columns = ("pattern", "input", "normal", "diffuse", "roughness", "specular")
+    width = len(columns) * FIGURE_TILE
+    blank = np.ones((FIGURE_TILE, FIGURE_TILE, 3), np.float32)
+    gt = encode_svbrdf(maps[index:index + 1])[0]
+    parts = [np.concatenate([_text(FIGURE_TILE, c) for c in columns], axis=1), _text(width, "ground truth"),
+             np.concatenate([blank, blank] + [_tile(gt[sl]) for sl in MAP_SLICES.values()], axis=1)]
+    for r in rows:
+        image = r["_input"][index]
+        image = image / max(float(torch.quantile(image.flatten(), 0.99)), 1e-8)
+        pattern = r["_pattern"] if r["_kind"] != "point" else torch.zeros_like(r["_pattern"])
+        if r["_kind"] == "point":  # a dot where the point light is
+            s = pattern.shape[-1]
+            pattern[:, s // 2 - s // 32:s // 2 + s // 32, s // 2 - s // 32:s // 2 + s // 32] = 1
+        pred = encode_svbrdf(r["_pred"][index:index + 1])[0]
+        parts.append(_text(width, f"{LABELS[r['pattern']]}: average map RMSE {r['average']:.4f}"))
+        parts.append(np.concatenate([_tile(linear_to_srgb(pattern)), _tile(linear_to_srgb(image.clamp(0, 1)))]
+                                    + [_tile(pred[sl]) for sl in MAP_SLICES.values()], axis=1))
+    write_png(path, np.concatenate(parts, axis=0), bits=8)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--config", type=Path, default=ROOT / "configs" / "ablation.toml")
+    p.add_argument("--out", type=Path, default=ROOT / "runs" / "ablation")
+    p.add_argument("--parallel", type=int, default=2, help="runs trained at once, one core each")
+    p.add_argument("--count", type=int, default=24, help="held-out materials")
+    p.add_argument("--figure-index", type=int, default=0, help="held-out material shown in the figure")
+    p.add_argument("--cache", type=Path, default=Path("/tmp/bench_cache"))
+    p.add_argument("--evaluate-only", action="store_true", help="score the runs as they are")
+    args = p.parse_args()
+    args.out = args.out.resolve()
+    config = load_config(args.config)
+    train_seconds = 0.0 if args.evaluate_only else train_all(args, config.steps, config.pattern_size)
+    seeds = procedural.test_seeds(args.count)
+    maps = procedural.generate_batch(seeds, config.size)
+    start = time.perf_counter()
+    rows = [evaluate_run(n, args.out / n, maps, seeds, args.cache) for n in patterns.ABLATION_PATTERNS]
+    eval_seconds = time.perf_counter() - start
+    fields = ["pattern", "steps", "normal", "diffuse", "roughness", "specular", "average", "relit",
+              "online_average", "validation_average"]
+    with open(args.out / "ablation.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(fields)
+        for r in rows:
+            w.writerow([r[k] if isinstance(r[k], (str, int)) else f"{r[k]:.5f}" for k in fields])
+    figure(rows, maps, args.figure_index, args.out / "ablation.png")
+    best = min(rows, key=lambda r: r["average"])
+    rel = os.path.relpath(args.out, ROOT)
+    lines = ["## Table 2 ablation: light patterns (`benchmarks/ablation.py`)", "",
+             f"- command: `python benchmarks/ablation.py` (config `{os.path.relpath(args.config, ROOT)}`: "
+             f"{config.steps} steps, batch {config.batch}, {config.size} x {config.size} maps, "
+             f"{config.pattern_size}^2 pattern, seed {config.seed}, critic {'on' if config.critic else 'off'})",
+             f"- training wall time this invocation: {train_seconds / 60:.1f} min ({args.parallel} runs at once, "
+             f"one core each); evaluation {eval_seconds:.0f} s",
+             f"- scored on {len(seeds)} held-out procedural materials (seeds {seeds[0]}..{seeds[-1]}), inputs "
+             "rendered by the exact renderer under each model's own pattern (point light: the point-light "
+             "renderer); maps encoded as stored images; re-render RMSE under 3 novel point lights", "",
+             "| pattern | normal | diffuse | roughness | specular | average | re-render | average, LTC inputs |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        avg = f"**{r['average']:.4f}**" if r is best else f"{r['average']:.4f}"
+        lines.append(f"| {LABELS[r['pattern']]} | {r['normal']:.4f} | {r['diffuse']:.4f} | {r['roughness']:.4f} | "
+                     f"{r['specular']:.4f} | {avg} | {r['relit']:.4f} | {r['online_average']:.4f} |")
+    verdict = "PASS" if best["pattern"] == "learned" else "FAIL"
+    lines += ["", f"Lowest average map RMSE: {LABELS[best['pattern']]} (target: the learned pattern): **{verdict}**.",
+              f"Figure: `{rel}/ablation.png` (held-out material {seeds[args.figure_index]}); per-run logs, "
+              f"configs and checkpoints under `{rel}/<pattern>/`."]
+    text = "\n".join(lines)
+    print(text)
+    write_section(ROOT / "BENCHMARKS.md", "ablation", text)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,55 @@
+"""The ablation's fixed patterns and the one dispatch that renders a capture under any of them."""
+
+from __future__ import annotations
+
+import torch
+
+import ltcrender
+from ltcrender.exact import render_point_light
+from reconstruct import load_model, patterns, procedural, training
+from reconstruct.evaluation import render_images
+
+TINY_NET = {"width": 4, "enc_blocks": [1], "middle_blocks": 1, "dec_blocks": [1]}
+
+
+def test_hand_picked_pattern_has_low_and_high_frequencies_per_channel():
+    size = 128
+    p = patterns.hand_picked_pattern(size)
+    assert p.shape == (3, size, size) and p.dtype == torch.float32
+    assert float(p.min()) >= 0 and float(p.max()) <= 1
+    # low frequencies: red rises left to right, green top to bottom, blue falls from the centre
+    assert p[0, :, size // 2:].mean() > p[0, :, :size // 2].mean() + 0.2
+    assert p[1, size // 2:].mean() > p[1, :size // 2].mean() + 0.2
+    centre = p[2, size // 2 - 8:size // 2 + 8, size // 2 - 8:size // 2 + 8].mean()
+    assert centre > p[2, :8, :8].mean() + 0.3
+    # high frequencies: stripes of PICKED_STRIPES periods, so a texel differs from its neighbour
+    # half a period away by much more than the low-frequency ramps account for
+    half = size // (2 * patterns.PICKED_STRIPES)
+    assert (p[2, :, half:] - p[2, :, :-half]).abs().mean() > 0.1
+    assert not torch.allclose(p[0], p[1])
+
+
+def test_render_under_dispatches_point_light_and_screens():
+    maps = procedural.generate_batch([procedural.train_seed(3)], 16)
+    setup = ltcrender.CaptureSetup()
+    pattern = patterns.fixed_pattern("step", 32)
+    point = patterns.render_under(maps, patterns.fixed_pattern("point", 32), setup, "point")
+    expected = render_point_light(maps, setup.light_center(), patterns.POINT_LIGHT_INTENSITY * setup.intensity, setup)
+    assert torch.equal(point, expected) and float(point.mean()) > 0
+    assert torch.equal(patterns.render_under(maps, pattern, setup, "step"), ltcrender.render(maps, pattern, setup))
+    exact = patterns.render_under(maps, pattern, setup, "step", method="exact")
+    assert torch.equal(exact, ltcrender.render(maps, pattern, setup, method="exact"))
+
+
+def test_a_point_light_model_is_evaluated_under_its_point_light(tmp_path):
+    config = training.load_config(None, {"out": str(tmp_path), "steps": 1, "size": 16, "batch": 2,
+                                         "pattern_size": 8, "val_count": 2, "pattern": "point",
+                                         "critic": False, "network": TINY_NET})
+    training.train(config)
+    model = load_model(tmp_path / "model.pt")
+    assert model.pattern_kind == "point"
+    assert float(model.pattern.abs().max()) == 0  # the screen is dark: the light is the point
+    maps = procedural.generate_batch(procedural.test_seeds(2), 16)
+    images = render_images(maps, model.pattern, model.setup, "exact", kind=model.pattern_kind)
+    assert float(images.mean()) > 0
+    assert torch.equal(images, patterns.render_under(maps, model.pattern, model.setup, "point"))
