@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import math
 import os
 import time
 from collections.abc import Callable
@@ -36,6 +37,19 @@ CSV_FIELDS = ("step", "loss", "pixel", "adversarial", "critic", "seconds")
 VALIDATION_FIELDS = ("step", "normal", "diffuse", "roughness", "specular", "average")
 
 
+LR_SCHEDULES = ("constant", "cosine")
+
+
+def lr_factor(config: TrainConfig, step: int) -> float:
+    """Multiplier of every base learning rate for the step that follows ``step`` steps: 1, or
+    with ``lr_schedule = "cosine"`` a half cosine from 1 at ``lr_decay_from`` to 0 at ``steps``
+    (a function of the step alone, so a resumed run follows the same schedule)."""
+    if config.lr_schedule == "constant" or step < config.lr_decay_from:
+        return 1.0
+    t = min(1.0, (step - config.lr_decay_from) / (config.steps - config.lr_decay_from))
+    return 0.5 * (1.0 + math.cos(math.pi * t))
+
+
 @dataclass
 class TrainConfig:
     """Every setting of a run (``svbrdf-train --print-config`` prints them as TOML)."""
@@ -51,6 +65,8 @@ class TrainConfig:
     lr: float = 5e-4  # network (Adam)
     pattern_lr: float = 0.02  # pattern logits (Adam)
     critic_lr: float = 1e-4
+    lr_schedule: str = "constant"  # or "cosine": every learning rate decays to 0 at `steps` ...
+    lr_decay_from: int = 0  # ... along a half cosine starting at this step
     pixel_weight: float = losses.PIXEL_WEIGHT
     adversarial_weight: float = losses.ADVERSARIAL_WEIGHT
     critic: bool = True
@@ -82,6 +98,10 @@ class TrainConfig:
                      "perturb_intensity"):
             if not getattr(self, name) >= 0:
                 raise InputError(f"config: {name} must be >= 0, got {getattr(self, name)!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise InputError(f"config: lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
+        if not (isinstance(self.lr_decay_from, int) and 0 <= self.lr_decay_from < self.steps):
+            raise InputError(f"config: lr_decay_from must be an integer in [0, steps), got {self.lr_decay_from!r}")
         if self.pattern not in ("learned", *patterns.FIXED_PATTERNS) and not self.pattern.startswith("picked:"):
             raise InputError(f"config: pattern must be learned, {', '.join(patterns.FIXED_PATTERNS)} "
                              f"or picked:PATH, got {self.pattern!r}")
@@ -265,11 +285,20 @@ class Trainer:
         g = torch.Generator().manual_seed(hash((self.config.seed, step, self.rank, 11)) & 0x7FFFFFFF)
         return (image * (1 + self.config.noise * torch.randn(image.shape, generator=g))).clamp_min(0)
 
+    def set_learning_rates(self, step: int) -> float:
+        factor = lr_factor(self.config, step)
+        for opt, base in ((self.opt_net, self.config.lr), (self.opt_pattern, self.config.pattern_lr),
+                          (self.opt_critic, self.config.critic_lr)):
+            for group in opt.param_groups if opt else ():
+                group["lr"] = base * factor
+        return factor
+
     # ----------------------------------------------------------------- one step
     def train_step(self) -> dict[str, float]:
         c = self.config
         step = self.step
         t0 = time.perf_counter()
+        self.set_learning_rates(step)
         maps = self.batch_materials(step)
         t1 = time.perf_counter()
         pattern = self.pattern()
@@ -436,6 +465,7 @@ def train(config: TrainConfig, resume: bool = False,
             if trainer.writer and step % config.log_every == 0:
                 for k in ("loss", "pixel", "adversarial", "critic"):
                     trainer.writer.add_scalar(f"train/{k}", row[k], step)
+                trainer.writer.add_scalar("train/lr", config.lr * lr_factor(config, step - 1), step)
                 for k, v in trainer.timing.items():
                     trainer.writer.add_scalar(f"time/{k}", v / max(step, 1), step)
             if step % config.val_every == 0 or step == config.steps:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -67,6 +68,23 @@ def test_fixed_patterns_train_without_a_pattern_parameter(tmp_path):
     assert torch.equal(trainer.current_pattern()[:, :, -1], torch.ones(3, 8))
 
 
+def test_cosine_schedule_decays_to_zero_and_resumes_exactly(tmp_path):
+    config = tiny_config(tmp_path / "a", 10, lr_schedule="cosine", lr_decay_from=4)
+    assert [training.lr_factor(config, s) for s in (0, 3, 4)] == [1.0, 1.0, 1.0]
+    assert training.lr_factor(config, 7) == pytest.approx(0.5)
+    assert training.lr_factor(config, 10) == pytest.approx(0.0, abs=1e-12)
+    assert training.lr_factor(tiny_config(tmp_path, 10), 9) == 1.0  # constant by default
+    straight = training.train(tiny_config(tmp_path / "a", 6, lr_schedule="cosine", lr_decay_from=2))
+    expected = 0.5 * (1 + math.cos(math.pi * 3 / 4))  # the factor of the last (6th) step
+    assert straight.opt_net.param_groups[0]["lr"] == pytest.approx(straight.config.lr * expected)
+    assert straight.opt_pattern.param_groups[0]["lr"] == pytest.approx(straight.config.pattern_lr * expected)
+    training.train(tiny_config(tmp_path / "b", 3, lr_schedule="cosine", lr_decay_from=2))
+    resumed = training.train(tiny_config(tmp_path / "b", 6, lr_schedule="cosine", lr_decay_from=2), resume=True)
+    assert [r[:5] for r in read_log(tmp_path / "a")] == [r[:5] for r in read_log(tmp_path / "b")]
+    for key, value in straight.net.state_dict().items():
+        assert torch.equal(value, resumed.net.state_dict()[key]), key
+
+
 def test_config_round_trip_and_errors(tmp_path):
     config = tiny_config(tmp_path, 5)
     path = tmp_path / "c.toml"
@@ -74,7 +92,9 @@ def test_config_round_trip_and_errors(tmp_path):
     assert training.load_config(path) == config
     for bad, message in ((("batch = 0\n"), "batch"), ("unknown_key = 1\n", "unknown key"),
                          ("lr = \"fast\"\n", "lr"), ("[network]\nwidth = -1\n", "network"),
-                         ("pattern = \"rainbow\"\n", "pattern"), ("steps = [\n", "TOML")):
+                         ("pattern = \"rainbow\"\n", "pattern"), ("steps = [\n", "TOML"),
+                         ("lr_schedule = \"step\"\n", "lr_schedule"),
+                         ("steps = 10\nlr_decay_from = 10\n", "lr_decay_from")):
         path.write_text(bad)
         with pytest.raises(InputError, match=message):
             training.load_config(path)
