@@ -104,6 +104,9 @@ _BACKGROUND = 0.12
 
 
 # ----------------------------------------------------------------------------- the output folder
+STAGE_PREFIX = ".staging-"
+
+
 class OutputFolder:
     """Stage output files inside ``folder`` and move them into place together on success.
 
@@ -112,7 +115,9 @@ class OutputFolder:
     atomic). Leaving the block normally moves every staged file over its target; leaving it
     with an exception (interrupt included) deletes the staging folder, and ``out`` itself if
     this call created it and it is empty, so a failed run leaves nothing behind. Should a
-    final rename fail, the files already moved are removed too.
+    final rename fail, the files already moved are removed too. A run killed outright (SIGKILL,
+    power loss) cannot clean up: its staging folder carries its process id, and the next run into
+    the same folder removes the staging folders of processes that no longer exist.
     """
 
     def __init__(self, folder: str | os.PathLike):
@@ -126,8 +131,21 @@ class OutputFolder:
             raise InputError(f"{self.folder}: exists and is not a folder")
         self._created = not os.path.exists(self.folder)
         os.makedirs(self.folder, exist_ok=True)
-        self.stage = tempfile.mkdtemp(prefix=".staging-", dir=self.folder)
+        self._remove_stale_stages()
+        self.stage = tempfile.mkdtemp(prefix=f"{STAGE_PREFIX}{os.getpid()}-", dir=self.folder)
         return self
+
+    def _remove_stale_stages(self) -> None:
+        for entry in os.scandir(self.folder):
+            pid = entry.name[len(STAGE_PREFIX):].split("-", 1)[0]
+            if not (entry.name.startswith(STAGE_PREFIX) and entry.is_dir() and pid.isdigit()):
+                continue
+            try:
+                os.kill(int(pid), 0)
+            except ProcessLookupError:  # its process is gone: nobody will finish or remove it
+                shutil.rmtree(entry.path, ignore_errors=True)
+            except (PermissionError, OverflowError):  # alive under another user / not a real pid
+                pass
 
     def path(self, name: str) -> str:
         """The staging path of output file ``name`` (a plain file name), recorded for the commit."""

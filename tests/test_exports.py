@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 import os
+import subprocess
+import sys
 import xml.etree.ElementTree as ET
 
 import numpy as np
@@ -185,6 +187,23 @@ def test_output_folder_commits_together_and_refuses_odd_names(tmp_path):
     with pytest.raises(FileNotFoundError), OutputFolder(tmp_path / "p") as f:
         f.path("never.txt")  # named but never written: the commit fails and removes everything
     assert not (tmp_path / "p").exists()
+
+
+def test_staging_folders_of_killed_runs_are_removed_by_the_next_run(tmp_path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True)
+    dead_pid = int(dead.stdout)  # that process has exited, as a SIGKILLed run's has
+    out = tmp_path / "o"
+    stale = out / f"{exports.STAGE_PREFIX}{dead_pid}-abc"
+    live = out / f"{exports.STAGE_PREFIX}{os.getpid()}-def"  # a run in progress (this process)
+    for folder in (stale, live):
+        folder.mkdir(parents=True)
+        (folder / "normal.png").write_bytes(b"half written")
+    (out / ".staging-notes").mkdir()  # not a staging name with a pid: not ours to remove
+    with OutputFolder(out) as f:
+        with open(f.path("a.txt"), "w") as fh:
+            fh.write("a")
+    assert sorted(os.listdir(out)) == sorted(["a.txt", live.name, ".staging-notes"])
 
 
 def test_bad_inputs_are_one_line_input_errors(tmp_path, model, material):
