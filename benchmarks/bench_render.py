@@ -4,9 +4,10 @@
 (a) Accuracy: the LTC render against the brute-force exact render (``method="exact"``, automatic
 supersampling chosen per material) of ``procedural.test_seeds(20)`` at 128 x 128, default
 geometry, under the four 256 x 256 patterns of ``ltcrender.figure.bench_pattern`` (constant,
-smooth RGB, step edge, blocky RGB noise), for both fetches ("paper": Eq. 4-5; "original":
-TPR-LTC of Heitz et al. 2016). Per material the relative RMSE is ``RMSE / mean(exact)`` over
-all pixels and channels; per pattern the mean, median and maximum over materials are reported.
+smooth RGB, step edge, blocky RGB noise), for the fetches ("paper": Eq. 4-5; "peak": the same
+with p5 at the exact peak of Eq. 4's weight; "original": TPR-LTC of Heitz et al. 2016). Per
+material the relative RMSE is ``RMSE / mean(exact)`` over all pixels and channels; per pattern
+the mean, median and maximum over materials are reported.
 Exact renders are cached on disk (``--cache``), keyed by the exact kernel's source, the maps,
 the pattern, the geometry and the supersampling.
 
@@ -148,7 +149,7 @@ def accuracy(args, report) -> dict:
 
     seeds = procedural.test_seeds(args.materials)
     maps = procedural.generate_batch(seeds, args.size)
-    fetches = ("paper", "original")
+    fetches = ("paper", "peak", "original")
     errors = {}  # (pattern, fetch) -> [per-material relative RMSE]
     metas = None
     exact_seconds, exact_evals = 0.0, 0.0
@@ -183,6 +184,8 @@ def accuracy(args, report) -> dict:
                 ok = float(np.mean(e)) <= TARGETS[name]
                 checks.append(ok)
                 target, verdict = f"<= {100 * TARGETS[name]:.0f} %", "PASS" if ok else "FAIL"
+            elif fetch == "peak":  # a variant: reported against the same target, not counted
+                verdict = f"({'PASS' if float(np.mean(e)) <= TARGETS[name] else 'FAIL'})"
             report(f"| {name} | {fetch} | {100 * np.mean(e):.2f} % | {100 * np.median(e):.2f} % | "
                    f"{100 * np.max(e):.2f} % | {target} | {verdict} |")
     report("")
@@ -193,14 +196,18 @@ def accuracy(args, report) -> dict:
         checks.append(ok)
         report(f"- {name}: paper fetch {100 * p:.2f} % vs original {100 * o:.2f} % (mean); paper better on "
                f"{wins}/{len(seeds)} materials: {'PASS' if ok else 'FAIL'} (paper must beat original)")
+        k = np.mean(errors[name, "peak"])
+        peak_wins = sum(a < b for a, b in zip(errors[name, "peak"], errors[name, "original"], strict=True))
+        report(f"  - peak variant (p5 at the exact peak of Eq. 4's weight): {100 * k:.2f} %, better than the "
+               f"original on {peak_wins}/{len(seeds)} materials: {'better' if k < o else 'not better'} on the mean")
     report("")
-    report("<details><summary>per material (relative RMSE, %; paper / original)</summary>")
+    report("<details><summary>per material (relative RMSE, %; paper / peak / original)</summary>")
     report("")
     report("| seed | r min | r mean | SS | " + " | ".join(BENCH_PATTERNS) + " |")
     report("|---|---|---|---|" + "---|" * len(BENCH_PATTERNS))
     for k, seed in enumerate(seeds):
         r = maps[k, 6]
-        cells = [f"{100 * errors[n, 'paper'][k]:.2f} / {100 * errors[n, 'original'][k]:.2f}" for n in BENCH_PATTERNS]
+        cells = [" / ".join(f"{100 * errors[n, f][k]:.2f}" for f in fetches) for n in BENCH_PATTERNS]
         report(f"| {seed} | {float(r.min()):.3f} | {float(r.mean()):.3f} | {metas[k]['supersample']} | "
                + " | ".join(cells) + " |")
     report("")

@@ -7,7 +7,8 @@
  * with E the clamped-cosine polygon integral (polygon.h), T_s and T_d trilinear fetches of the
  * filtered pattern pyramid (pyramid.h), Delta the grazing-angle correction of Eq. 6.
  * FETCH_MODE 0 is the paper's fetch (the largest weight of Eq. 4 among the four transformed
- * corners and p5, with the LOD bias of Eq. 5); FETCH_MODE 1 the original TPR-LTC fetch (the
+ * corners and p5, with the LOD bias of Eq. 5); FETCH_MODE 2 the same with p5 at the exact peak
+ * of Eq. 4's weight on the light plane; FETCH_MODE 1 the original TPR-LTC fetch (the
  * orthogonal projection of the shading point on the light plane). */
 #ifndef BRDF_VECTOR_WIDTH
 #define BRDF_VECTOR_WIDTH 8
@@ -24,6 +25,11 @@
  * when p5 is clamped onto a corner the two weights tie, and rounding must not decide. */
 #define FETCH_TIE ((real)1e-5)
 #define FETCH_ORIGINAL 1
+/* The paper's fetch with p5 from the exact peak of Eq. 4's weight on the light plane instead of
+ * the average direction's intersection (ltc_shade_terms.h fetch_point). */
+#define FETCH_PEAK 2
+/* Floor of the peak's denominator: a plane facing away from +z puts its peak at infinity. */
+#define PEAK_EPS 1e-6
 /* Per pixel, the forward pass records what its backward needs:
  * (u, v, lod) of the specular and diffuse fetches, then the RGB factors multiplying them.
  * Stored as RECORD_STRIDE planes of batch * plane_pad reals (structure of arrays). */

@@ -24,7 +24,7 @@ inline T FN(fetch_weight)(V3 p, V3 np)
 }
 
 /* Where to fetch the filtered pattern for the (transformed) quad q: (u, v, lod) through *fu,
- * *fv, *flod. mode (FETCH_PAPER or FETCH_ORIGINAL) is the same for every lane. */
+ * *fv, *flod. mode (FETCH_PAPER, FETCH_ORIGINAL or FETCH_PEAK) is the same for every lane. */
 inline void FN(fetch_point)(const V3 *q, int mode, int n_levels, int texels, real lod_scale, real bias_max,
                             T *fu, T *fv, T *flod)
 {
@@ -51,6 +51,20 @@ inline void FN(fetch_point)(const V3 *q, int mode, int n_levels, int texels, rea
     T den = np.z;
     T hit = FN(v3_dot)(np, q[0]) / den;
     V3 p_it = FN(v3_select)(fabs(den) > REAL_EPS && hit > (real)0, FN(v3_make)((T)0, (T)0, hit), foot);
+    if (mode == FETCH_PEAK) {
+        /* The weight's own peak on the plane instead: with n the plane's normal facing away from
+         * the point, D its distance and c = n.z, the weight along foot + s e (e the unit
+         * projection of +z onto the plane, sin = |z - c n|) is (D c + s sin) / (D^2 + s^2)^2,
+         * largest at s = D sin / (sqrt(4 c^2 + 3 sin^2) + 2 c): between the foot point and p_it
+         * (a quarter of the way for small tilts). */
+        T dist_signed = FN(v3_dot)(np, q[0]);
+        V3 n_out = FN(v3_scale)(np, dist_signed < (T)0 ? (T)-1 : (T)1);
+        T c = n_out.z;
+        V3 e = FN(v3_sub)(FN(v3_make)((T)0, (T)0, (T)1), FN(v3_scale)(n_out, c));
+        T sin2 = fmax(FN(v3_dot)(e, e), (T)0);
+        T grow = fabs(dist_signed) / fmax(sqrt((real)4 * c * c + (real)3 * sin2) + (real)2 * c, (T)PEAK_EPS);
+        p_it = FN(v3_add)(foot, FN(v3_scale)(e, grow));
+    }
     T u_it, v_it;
     FN(plane_uv)(q, p_it, &u_it, &v_it);
     T u5 = clamp(u_it, (T)0, (T)1), v5 = clamp(v_it, (T)0, (T)1);

@@ -269,7 +269,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pixel", type=_pixel, default=None, help="I,J: row, column of the pixel whose "
                         "gradient is drawn (default the centre)")
     parser.add_argument("--pattern-size", type=int, default=BENCH_PATTERN_SIZE, help="pattern size (default 256)")
-    parser.add_argument("--fetch", choices=("paper", "original"), default="paper", help="LTC fetch (default paper)")
+    from .ltc import FETCHES
+
+    parser.add_argument("--fetch", choices=tuple(FETCHES), default="paper", help="LTC fetch (default paper)")
     parser.add_argument("--supersample", type=int, default=None, help="exact renderer's supersampling "
                         "(default automatic)")
     parser.add_argument("--diffuse-gradient", action="store_true", help="keep the diffuse term's gradient "

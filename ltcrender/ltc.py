@@ -28,7 +28,7 @@ from . import runtime
 from .geometry import CaptureSetup
 from .tables import LTCTable
 
-FETCHES = {"paper": 0, "original": 1}
+FETCHES = {"paper": 0, "original": 1, "peak": 2}
 RECORD_STRIDE = 12  # kernels/ltc_render.cl
 # Pixels per work-item of the forward kernel and of the backward's steps, one per SIMD lane
 # (BRDF_VECTOR_WIDTH of kernels/ltc_render.cl), per precision: 16 floats fill the AVX-512
@@ -57,7 +57,8 @@ POOL_MAX_BYTES = 256 << 20
 class LTCOptions:
     """Choices of the online renderer; the defaults are the paper's."""
 
-    fetch: str = "paper"  # "paper" (Eq. 4-5) or "original" (Heitz et al. 2016)
+    fetch: str = "paper"  # "paper" (Eq. 4-5), "original" (Heitz et al. 2016), or "peak": the paper's
+    #                       fetch with p5 from the exact peak of Eq. 4's weight (kernels/ltc_shade_terms.h)
     diffuse_gradient: bool = False  # the paper truncates the diffuse term's gradient
     delta_a: float = DELTA_A
     delta_b: float = DELTA_B

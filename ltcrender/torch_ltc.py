@@ -18,6 +18,7 @@ from .tables import TABLE_STRIDE, LTCTable
 
 PYRAMID_TAPS = (0.125, 0.375, 0.375, 0.125)  # kernels/pyramid.h
 FETCH_TIE = 1e-5  # kernels/ltc_render.cl
+PEAK_EPS = 1e-6  # kernels/ltc_render.cl
 
 
 def _down_matrix(size: int, out: int, dtype) -> torch.Tensor:
@@ -107,6 +108,19 @@ def _plane_uv(q: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
     return torch.stack([(c * r1 - b * r2) / det, (a * r2 - b * r1) / det], -1)
 
 
+def weight_peak(plane_normal: torch.Tensor, plane_offset: torch.Tensor) -> torch.Tensor:
+    """``[N, 3]`` points where the fetch weight of Eq. 4, ``max(p.z, 0) |n.p| / |p|^4``, peaks on
+    the planes ``n.p = offset`` (``plane_normal [N, 3]`` unit, ``plane_offset [N]``): the foot point
+    moved towards +z by ``D sin / (sqrt(4 c^2 + 3 sin^2) + 2 c)`` (kernels/ltc_shade_terms.h)."""
+    n_out = plane_normal * torch.where(plane_offset < 0, -1.0, 1.0).to(plane_normal.dtype)[:, None]
+    c = n_out[:, 2]
+    e = -n_out * c[:, None]
+    e[:, 2] += 1
+    sin2 = (e * e).sum(-1).clamp_min(0)
+    grow = plane_offset.abs() / (torch.sqrt(4 * c * c + 3 * sin2) + 2 * c).clamp_min(PEAK_EPS)
+    return plane_normal * plane_offset[:, None] + e * grow[:, None]
+
+
 def _fetch_point(q: torch.Tensor, mode: int, n_levels: int, texels: int,
                  opts: LTCOptions, eps: float) -> torch.Tensor:
     e1, e2 = q[:, 1] - q[:, 0], q[:, 3] - q[:, 0]
@@ -125,6 +139,8 @@ def _fetch_point(q: torch.Tensor, mode: int, n_levels: int, texels: int,
     z_axis = torch.zeros_like(foot)
     z_axis[:, 2] = signed / torch.where(ok, den, torch.ones_like(den))
     p_it = torch.where(ok[:, None], z_axis, foot)
+    if mode == FETCHES["peak"]:
+        p_it = weight_peak(np_, signed)
     uv_it = _plane_uv(q, p_it)
     uv5 = uv_it.clamp(0, 1)
     p5 = q[:, 0] + uv5[:, :1] * e1 + uv5[:, 1:] * e2
@@ -219,4 +235,4 @@ def render_torch(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetu
     return color.reshape(b, h, w, 3).permute(0, 3, 1, 2).contiguous()
 
 
-__all__ = ["render_torch", "pyramid"]
+__all__ = ["render_torch", "pyramid", "weight_peak"]

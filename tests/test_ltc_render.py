@@ -102,7 +102,7 @@ def oracle_and_grad(svbrdf, pattern, setup, opts, weights):
 CASES = (
     # (materials, pattern kind, pattern size, fetch, diffuse_gradient, setup)
     [("procedural", kind, (16, 24), fetch, False, "default")
-     for kind in ("constant", "gradient", "step", "blocky", "texel") for fetch in ("paper", "original")]
+     for kind in ("constant", "gradient", "step", "blocky", "texel") for fetch in ("paper", "original", "peak")]
     + [("procedural", "blocky", (16, 24), fetch, True, "default") for fetch in ("paper", "original")]
     + [("procedural", "texel", size, "paper", dg, "default") for size, dg in (((7, 5), False), ((33, 17), True),
                                                                             ((1, 1), False), ((2, 3), True))]
@@ -149,7 +149,7 @@ def test_back_facing_texels_are_black():
     assert (image[0][:, ~back].sum(0) > 0).all()
 
 
-@pytest.mark.parametrize("fetch", ["paper", "original"])
+@pytest.mark.parametrize("fetch", ["paper", "original", "peak"])
 @pytest.mark.parametrize("setup", ["default", "perturbed"])
 def test_double_build_matches_oracle_tightly(fetch, setup):
     svbrdf = materials("procedural").double()
@@ -188,7 +188,7 @@ def tiny_maps() -> torch.Tensor:
 DOUBLE = LTCOptions(precision="double", diffuse_gradient=True)
 
 
-@pytest.mark.parametrize("fetch", ["paper", "original"])
+@pytest.mark.parametrize("fetch", ["paper", "original", "peak"])
 def test_gradcheck_double(fetch):
     svbrdf = tiny_maps()
     opts = LTCOptions(fetch=fetch, precision="double", diffuse_gradient=True)
@@ -458,3 +458,33 @@ def test_good_inputs_render_and_keep_inputs():
     image = render(svbrdf, pattern)
     assert image.shape == (1, 3, 8, 8) and torch.isfinite(image).all() and image.max() > 0
     assert torch.equal(svbrdf, before[0]) and torch.equal(pattern, before[1])
+
+
+def test_weight_peak_is_the_maximum_of_the_fetch_weight_on_its_plane():
+    """The closed-form peak of Eq. 4's weight against a dense search over each plane."""
+    from ltcrender.torch_ltc import weight_peak
+
+    g = torch.Generator().manual_seed(21)
+    normal = torch.nn.functional.normalize(torch.randn(64, 3, generator=g, dtype=torch.float64), dim=-1)
+    normal[:, 2] = normal[:, 2].abs() + 0.05  # planes the +z half-space meets
+    normal = torch.nn.functional.normalize(normal, dim=-1)
+    offset = 0.2 + 2 * torch.rand(64, generator=g, dtype=torch.float64)
+    peak = weight_peak(normal, offset)
+    assert torch.allclose((peak * normal).sum(-1), offset, atol=1e-12)  # on the plane
+
+    def weight(p):
+        d2 = (p * p).sum(-1)
+        return p[..., 2].clamp_min(0) * (normal[:, None] * p).sum(-1).abs() / (d2 * d2)
+
+    # a polar grid around the foot point, out to 20 plane distances
+    a = torch.nn.functional.normalize(torch.cross(normal, torch.randn(64, 3, generator=g, dtype=torch.float64),
+                                                  dim=-1), dim=-1)
+    b = torch.cross(normal, a, dim=-1)
+    radius = offset[:, None, None] * torch.linspace(0, 20, 801, dtype=torch.float64)[None, :, None]
+    angle = torch.linspace(0, 2 * math.pi, 721, dtype=torch.float64)[None, None, :]
+    grid = (normal * offset[:, None])[:, None, None] + (radius * angle.cos())[..., None] * a[:, None, None] \
+        + (radius * angle.sin())[..., None] * b[:, None, None]
+    best = weight(grid.reshape(64, -1, 3)).amax(dim=1)
+    at_peak = weight(peak[:, None])[:, 0]
+    assert torch.all(at_peak >= best * (1 - 1e-9))
+    assert torch.all(at_peak <= best * (1 + 2e-3))  # and the grid comes close to it

@@ -148,7 +148,7 @@ BODY = textwrap.dedent(
             for name, pattern in patterns().items():
                 out[f"pyramid-{precision}-{name}"] = np.concatenate(
                     [lv.ravel() for lv in ltc.read_pyramid(pattern, precision)]).astype(float).tolist()
-                for fetch in ("paper", "original"):
+                for fetch in ltc.FETCHES:
                     opts = ltc.LTCOptions(fetch=fetch, diffuse_gradient=True, precision=precision)
                     image, state = ltc.forward(svbrdf, pattern, setup, table, opts)
                     weights = np.linspace(-1.0, 2.0, image.size).reshape(image.shape)
