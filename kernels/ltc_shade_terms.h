@@ -32,12 +32,13 @@ inline void FN(fetch_point)(const V3 *q, int mode, int n_levels, int texels, rea
     V3 nrm = FN(v3_cross)(e1, e2);
     T area = FN(v3_length)(nrm);
     V3 np = FN(v3_div)(nrm, area);
-    T plane_dist = fabs(FN(v3_dot)(np, q[0]));
+    T offset = FN(v3_dot)(np, q[0]); /* the plane is np . p = offset */
+    T plane_dist = fabs(offset);
     real lod_max = (real)(n_levels - 1);
     /* the filter footprint: the cosine lobe's spread on the light plane ~ its distance, in units
      * of the light's size */
     T lod = clamp(log2(fmax(lod_scale * plane_dist / sqrt(area) * (real)texels, (T)1)), (T)0, (T)lod_max);
-    V3 foot = FN(v3_scale)(np, FN(v3_dot)(np, q[0])); /* orthogonal projection of the shading point */
+    V3 foot = FN(v3_scale)(np, offset); /* orthogonal projection of the shading point */
     if (mode == FETCH_ORIGINAL) {
         T u, v;
         FN(plane_uv)(q, foot, &u, &v);
@@ -46,24 +47,25 @@ inline void FN(fetch_point)(const V3 *q, int mode, int n_levels, int texels, rea
         *flod = lod;
         return;
     }
-    /* p_it: the clamped cosine's average direction (+z in LTC space) met with the light plane;
-     * a plane the axis does not meet in front of the point falls back to the foot point */
-    T den = np.z;
-    T hit = FN(v3_dot)(np, q[0]) / den;
-    V3 p_it = FN(v3_select)(fabs(den) > REAL_EPS && hit > (real)0, FN(v3_make)((T)0, (T)0, hit), foot);
+    V3 p_it;
     if (mode == FETCH_PEAK) {
-        /* The weight's own peak on the plane instead: with n the plane's normal facing away from
-         * the point, D its distance and c = n.z, the weight along foot + s e (e the unit
-         * projection of +z onto the plane, sin = |z - c n|) is (D c + s sin) / (D^2 + s^2)^2,
-         * largest at s = D sin / (sqrt(4 c^2 + 3 sin^2) + 2 c): between the foot point and p_it
+        /* The weight's own peak on the plane: with n the plane's normal facing away from the
+         * point, D its distance and c = n.z, the weight along foot + s e (e the unit projection
+         * of +z onto the plane, sin = |z - c n|) is (D c + s sin) / (D^2 + s^2)^2, largest at
+         * s = D sin / (sqrt(4 c^2 + 3 sin^2) + 2 c): between the foot point and the paper's p_it
          * (a quarter of the way for small tilts). */
-        T dist_signed = FN(v3_dot)(np, q[0]);
-        V3 n_out = FN(v3_scale)(np, dist_signed < (T)0 ? (T)-1 : (T)1);
+        V3 n_out = FN(v3_scale)(np, offset < (T)0 ? (T)-1 : (T)1);
         T c = n_out.z;
         V3 e = FN(v3_sub)(FN(v3_make)((T)0, (T)0, (T)1), FN(v3_scale)(n_out, c));
         T sin2 = fmax(FN(v3_dot)(e, e), (T)0);
-        T grow = fabs(dist_signed) / fmax(sqrt((real)4 * c * c + (real)3 * sin2) + (real)2 * c, (T)PEAK_EPS);
+        T grow = plane_dist / fmax(sqrt((real)4 * c * c + (real)3 * sin2) + (real)2 * c, (T)PEAK_EPS);
         p_it = FN(v3_add)(foot, FN(v3_scale)(e, grow));
+    } else {
+        /* p_it: the clamped cosine's average direction (+z in LTC space) met with the light
+         * plane; a plane the axis does not meet in front of the point falls back to the foot */
+        T den = np.z;
+        T hit = offset / den;
+        p_it = FN(v3_select)(fabs(den) > REAL_EPS && hit > (real)0, FN(v3_make)((T)0, (T)0, hit), foot);
     }
     T u_it, v_it;
     FN(plane_uv)(q, p_it, &u_it, &v_it);

@@ -134,13 +134,14 @@ def _fetch_point(q: torch.Tensor, mode: int, n_levels: int, texels: int,
     if mode == FETCHES["original"]:
         uv = _plane_uv(q, foot).clamp(0, 1)
         return torch.cat([uv, lod[:, None]], -1)
-    den = np_[:, 2]  # the cosine's average direction, +z, met with the light plane
-    ok = (den.abs() > eps) & (signed / torch.where(den == 0, torch.ones_like(den), den) > 0)
-    z_axis = torch.zeros_like(foot)
-    z_axis[:, 2] = signed / torch.where(ok, den, torch.ones_like(den))
-    p_it = torch.where(ok[:, None], z_axis, foot)
     if mode == FETCHES["peak"]:
         p_it = weight_peak(np_, signed)
+    else:
+        den = np_[:, 2]  # the cosine's average direction, +z, met with the light plane
+        ok = (den.abs() > eps) & (signed / torch.where(den == 0, torch.ones_like(den), den) > 0)
+        z_axis = torch.zeros_like(foot)
+        z_axis[:, 2] = signed / torch.where(ok, den, torch.ones_like(den))
+        p_it = torch.where(ok[:, None], z_axis, foot)
     uv_it = _plane_uv(q, p_it)
     uv5 = uv_it.clamp(0, 1)
     p5 = q[:, 0] + uv5[:, :1] * e1 + uv5[:, 1:] * e2
