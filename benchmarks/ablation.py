@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import hashlib
 import os
 import subprocess
 import sys
@@ -28,18 +27,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from bench_model import RELIGHT_INTENSITY, RELIGHT_POSITIONS
+from bench_model import exact_inputs, relight_rmse
 from benchmarks_md import write_section
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ltcrender.exact import render_point_light  # noqa: E402
 from reconstruct import load_model, patterns, procedural  # noqa: E402
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf, linear_to_srgb  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
 from reconstruct.imageio import write_exr, write_png  # noqa: E402
-from reconstruct.metrics import image_rmse, map_rmse  # noqa: E402
+from reconstruct.metrics import map_rmse  # noqa: E402
 from reconstruct.training import load_config  # noqa: E402
 
 PICKED_FILE = "picked_pattern.exr"
@@ -96,30 +94,16 @@ def train_all(args: argparse.Namespace, steps: int, pattern_size: int) -> float:
     return time.perf_counter() - start
 
 
-def exact_inputs(model, maps: torch.Tensor, seeds: list[int], cache: Path) -> torch.Tensor:
-    key = hashlib.sha1(model.pattern.numpy().tobytes() + repr((seeds, model.pattern_kind.split(":")[0],
-                       tuple(maps.shape), model.setup.to_dict())).encode()).hexdigest()[:16]
-    path = cache / f"ablation_exact_{key}.pt"
-    if path.exists():
-        return torch.load(path, weights_only=True)
-    images = render_images(maps, model.pattern, model.setup, "exact", kind=model.pattern_kind)
-    cache.mkdir(parents=True, exist_ok=True)
-    torch.save(images, path)
-    return images
-
-
 def evaluate_run(name: str, run: Path, maps: torch.Tensor, seeds: list[int], cache: Path) -> dict:
     model = load_model(run / "model.pt")
-    exact = exact_inputs(model, maps, seeds, cache)
+    exact, _ = exact_inputs(model, maps, seeds, cache)
     online = render_images(maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
     pred = predict_batched(model, exact)
     m = map_rmse(pred, maps)
-    relit = [image_rmse(render_point_light(pred, pos, RELIGHT_INTENSITY, model.setup),
-                        render_point_light(maps, pos, RELIGHT_INTENSITY, model.setup)) for pos in RELIGHT_POSITIONS]
     online_avg = map_rmse(predict_batched(model, online), maps)["average"]
     validation = list(csv.DictReader(open(run / "validation.csv")))
     return {"pattern": name, **{k: m[k] for k in ("normal", "diffuse", "roughness", "specular", "average")},
-            "relit": sum(relit) / len(relit), "online_average": online_avg,
+            "relit": relight_rmse(pred, maps, model.setup), "online_average": online_avg,
             "validation_average": float(validation[-1]["average"]) if validation else float("nan"),
             "steps": int(model.info.get("steps", 0)), "_pattern": model.pattern, "_input": exact, "_pred": pred,
             "_kind": model.pattern_kind}

@@ -33,6 +33,29 @@ RELIGHT_POSITIONS = ((0.0, 0.0, 1.0), (-0.6, 0.4, 0.8), (0.5, -0.5, 0.6))
 RELIGHT_INTENSITY = 0.6
 
 
+def exact_inputs(model, maps: torch.Tensor, seeds: list[int], cache: Path) -> tuple[torch.Tensor, bool]:
+    """The exact-rendered inputs of ``maps`` (the held-out ``seeds``) under the model's pattern
+    and setup (the point light for a point-light model), from ``cache`` when there; and whether
+    they came from it."""
+    kind = model.pattern_kind.split(":")[0]  # a picked pattern's path is not part of the key
+    key = hashlib.sha1(model.pattern.numpy().tobytes() + repr((seeds, kind, tuple(maps.shape),
+                                                                model.setup.to_dict())).encode())
+    path = Path(cache) / f"exact_inputs_{key.hexdigest()[:16]}.pt"
+    if path.exists():
+        return torch.load(path, weights_only=True), True
+    images = render_images(maps, model.pattern, model.setup, "exact", kind=model.pattern_kind)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(images, path)
+    return images, False
+
+
+def relight_rmse(pred: torch.Tensor, maps: torch.Tensor, setup) -> float:
+    """Mean over :data:`RELIGHT_POSITIONS` of the re-render RMSE of ``pred`` against ``maps``."""
+    errors = [image_rmse(render_point_light(pred, pos, RELIGHT_INTENSITY, setup),
+                         render_point_light(maps, pos, RELIGHT_INTENSITY, setup)) for pos in RELIGHT_POSITIONS]
+    return sum(errors) / len(errors)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--model", default=None, help="model file (default: the shipped one)")
@@ -43,29 +66,19 @@ def main() -> None:
     size = int(model.info.get("size", 128))
     seeds = procedural.test_seeds(args.count)
     maps = procedural.generate_batch(seeds, size)
-    key = hashlib.sha1(model.pattern.numpy().tobytes() + repr((seeds, size, model.setup.to_dict())).encode())
-    cache = Path(args.cache) / f"exact_inputs_{key.hexdigest()[:16]}.pt"
     start = time.perf_counter()
-    if cache.exists():
-        exact = torch.load(cache, weights_only=True)
-    else:
-        exact = render_images(maps, model.pattern, model.setup, "exact", kind=model.pattern_kind)
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        torch.save(exact, cache)
+    exact, cached = exact_inputs(model, maps, seeds, Path(args.cache))
     exact_seconds = time.perf_counter() - start
     online = render_images(maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
     pred_exact = predict_batched(model, exact)
     pred_online = predict_batched(model, online)
     rows = []
     for name, pred in (("exact-rendered inputs", pred_exact), ("online (LTC) inputs", pred_online)):
-        m = map_rmse(pred, maps)
-        relit = [image_rmse(render_point_light(pred, pos, RELIGHT_INTENSITY, model.setup),
-                            render_point_light(maps, pos, RELIGHT_INTENSITY, model.setup)) for pos in RELIGHT_POSITIONS]
-        rows.append((name, m, sum(relit) / len(relit)))
+        rows.append((name, map_rmse(pred, maps), relight_rmse(pred, maps, model.setup)))
     lines = [f"Command: `python benchmarks/bench_model.py{' --model ' + args.model if args.model else ''} "
              f"--count {args.count}`; model: {model.info}; {len(seeds)} held-out procedural materials "
              f"(seeds {seeds[0]}..{seeds[-1]}) at {size} x {size}; exact inputs took {exact_seconds:.0f} s "
-             f"(cached: {cache.exists()}).", "",
+             f"(cached: {cached}).", "",
              "| inputs | normal | diffuse | roughness | specular | average | re-render (3 point lights) |",
              "|---|---|---|---|---|---|---|"]
     for name, m, relit in rows:
