@@ -137,8 +137,10 @@ class OutputFolder:
 
     def _remove_stale_stages(self) -> None:
         for entry in os.scandir(self.folder):
+            if not (entry.name.startswith(STAGE_PREFIX) and entry.is_dir()):
+                continue
             pid = entry.name[len(STAGE_PREFIX):].split("-", 1)[0]
-            if not (entry.name.startswith(STAGE_PREFIX) and entry.is_dir() and pid.isdigit()):
+            if not pid.isdigit():
                 continue
             try:
                 os.kill(int(pid), 0)

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 import ltcrender
+from ltcrender.exact import render_point_light
 
 FIXED_PATTERNS = ("constant", "linear", "step", "point")
 ABLATION_PATTERNS = ("learned", "constant", "linear", "step", "point", "picked")
@@ -88,7 +89,5 @@ def render_under(maps: torch.Tensor, pattern: torch.Tensor, setup: ltcrender.Cap
     (physically based, so ``method`` does not apply) instead of the black screen that stands for it
     in ``pattern``; every other kind is ``ltcrender.render(maps, pattern, setup, method)``."""
     if kind == "point":
-        from ltcrender.exact import render_point_light
-
         return render_point_light(maps, setup.light_center(), POINT_LIGHT_INTENSITY * setup.intensity, setup)
     return ltcrender.render(maps, pattern, setup, method=method)

@@ -285,13 +285,12 @@ class Trainer:
         g = torch.Generator().manual_seed(hash((self.config.seed, step, self.rank, 11)) & 0x7FFFFFFF)
         return (image * (1 + self.config.noise * torch.randn(image.shape, generator=g))).clamp_min(0)
 
-    def set_learning_rates(self, step: int) -> float:
+    def set_learning_rates(self, step: int) -> None:
         factor = lr_factor(self.config, step)
         for opt, base in ((self.opt_net, self.config.lr), (self.opt_pattern, self.config.pattern_lr),
                           (self.opt_critic, self.config.critic_lr)):
             for group in opt.param_groups if opt else ():
                 group["lr"] = base * factor
-        return factor
 
     # ----------------------------------------------------------------- one step
     def train_step(self) -> dict[str, float]:
@@ -465,7 +464,7 @@ def train(config: TrainConfig, resume: bool = False,
             if trainer.writer and step % config.log_every == 0:
                 for k in ("loss", "pixel", "adversarial", "critic"):
                     trainer.writer.add_scalar(f"train/{k}", row[k], step)
-                trainer.writer.add_scalar("train/lr", config.lr * lr_factor(config, step - 1), step)
+                trainer.writer.add_scalar("train/lr", trainer.opt_net.param_groups[0]["lr"], step)
                 for k, v in trainer.timing.items():
                     trainer.writer.add_scalar(f"time/{k}", v / max(step, 1), step)
             if step % config.val_every == 0 or step == config.steps:
