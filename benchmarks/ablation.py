@@ -190,8 +190,9 @@ def main() -> None:
                      f"{r['specular']:.4f} | {avg} | {r['relit']:.4f} | {r['online_average']:.4f} |")
     verdict = "PASS" if best["pattern"] == "learned" else "FAIL"
     lines += ["", f"Lowest average map RMSE: {LABELS[best['pattern']]} (target: the learned pattern): **{verdict}**.",
-              f"Figure: `{rel}/ablation.png` (held-out material {seeds[args.figure_index]}); per-run logs, "
-              f"configs and checkpoints under `{rel}/<pattern>/`."]
+              f"Figure: `{rel}/ablation.png` (held-out material {seeds[args.figure_index]}); per-run configs, "
+              f"logs, validation curves and patterns under `{rel}/<pattern>/` (checkpoints and models are "
+              "not committed: about 20 MB a run)."]
     text = "\n".join(lines)
     print(text)
     write_section(ROOT / "BENCHMARKS.md", "ablation", text)
