@@ -4,8 +4,9 @@
 (a) Accuracy: the LTC render against the brute-force exact render (``method="exact"``, automatic
 supersampling chosen per material) of ``procedural.test_seeds(20)`` at 128 x 128, default
 geometry, under the four 256 x 256 patterns of ``ltcrender.figure.bench_pattern`` (constant,
-smooth RGB, step edge, blocky RGB noise), for the fetches ("paper": Eq. 4-5; "peak": the same
-with p5 at the exact peak of Eq. 4's weight; "original": TPR-LTC of Heitz et al. 2016). Per
+smooth RGB, step edge, blocky RGB noise), for the fetches ("peak", the default: Eq. 4-5 with p5
+at the exact peak of Eq. 4's weight; "paper": Eq. 4-5 with p5 on the average direction, as
+printed; "original": TPR-LTC of Heitz et al. 2016). Per
 material the relative RMSE is ``RMSE / mean(exact)`` over all pixels and channels; per pattern
 the mean, median and maximum over materials are reported.
 Exact renders are cached on disk (``--cache``), keyed by the exact kernel's source, the maps,
@@ -44,7 +45,7 @@ REPO = Path(__file__).resolve().parents[1]
 DEFAULT_BENCHMARKS = REPO / "BENCHMARKS.md"
 DEFAULT_CACHE = Path("/tmp/bench_cache")
 SECTION = "render"
-# Targets on the paper fetch's mean relative RMSE per pattern.
+# Targets on the default (peak) fetch's mean relative RMSE per pattern.
 TARGETS = {"constant": 0.03, "smooth": 0.06, "step": 0.12, "noise": 0.12}
 HETEROGENEOUS = ("smooth", "step", "noise")
 SPEED_RATIO_TARGET = 20.0
@@ -149,7 +150,8 @@ def accuracy(args, report) -> dict:
 
     seeds = procedural.test_seeds(args.materials)
     maps = procedural.generate_batch(seeds, args.size)
-    fetches = ("paper", "peak", "original")
+    fetches = ("peak", "paper", "original")  # the default first
+    default = ltc.LTCOptions().fetch
     errors = {}  # (pattern, fetch) -> [per-material relative RMSE]
     metas = None
     exact_seconds, exact_evals = 0.0, 0.0
@@ -171,7 +173,10 @@ def accuracy(args, report) -> dict:
            f"(constant; smooth RGB sinusoids; step edge, right half lit; blocky RGB noise, "
            f"16 x 16 blocks). Exact: `method=\"exact\"`, automatic supersampling per material "
            f"(SS = {', '.join(str(m['supersample']) for m in metas)}). Constants: DELTA_A={ltc.DELTA_A}, "
-           f"DELTA_B={ltc.DELTA_B}, LOD_SCALE={ltc.LOD_SCALE}, BIAS_MAX={ltc.BIAS_MAX}.")
+           f"DELTA_B={ltc.DELTA_B}, LOD_SCALE={ltc.LOD_SCALE}, LOD_SCALE_DIFFUSE={ltc.LOD_SCALE_DIFFUSE}, "
+           f"BIAS_MAX={ltc.BIAS_MAX}, the same for every fetch. Fetches: peak (the default), the paper's with "
+           f"p5 at the exact peak of Eq. 4's weight; paper, p5 where the average direction meets the plane, "
+           f"as printed; original, Heitz et al. 2016.")
     report("")
     report("| pattern | fetch | mean | median | max | target (mean) | result |")
     report("|---|---|---|---|---|---|---|")
@@ -180,28 +185,28 @@ def accuracy(args, report) -> dict:
         for fetch in fetches:
             e = errors[name, fetch]
             target, verdict = "", ""
-            if fetch == "paper":
+            if fetch == default:
                 ok = float(np.mean(e)) <= TARGETS[name]
                 checks.append(ok)
                 target, verdict = f"<= {100 * TARGETS[name]:.0f} %", "PASS" if ok else "FAIL"
-            elif fetch == "peak":  # a variant: reported against the same target, not counted
+            elif fetch == "paper":  # as printed: reported against the same target, not counted
                 verdict = f"({'PASS' if float(np.mean(e)) <= TARGETS[name] else 'FAIL'})"
             report(f"| {name} | {fetch} | {100 * np.mean(e):.2f} % | {100 * np.median(e):.2f} % | "
                    f"{100 * np.max(e):.2f} % | {target} | {verdict} |")
     report("")
     for name in HETEROGENEOUS:
-        p, o = np.mean(errors[name, "paper"]), np.mean(errors[name, "original"])
-        wins = sum(a < b for a, b in zip(errors[name, "paper"], errors[name, "original"], strict=True))
+        p, o = np.mean(errors[name, default]), np.mean(errors[name, "original"])
+        wins = sum(a < b for a, b in zip(errors[name, default], errors[name, "original"], strict=True))
         ok = p < o
         checks.append(ok)
-        report(f"- {name}: paper fetch {100 * p:.2f} % vs original {100 * o:.2f} % (mean); paper better on "
-               f"{wins}/{len(seeds)} materials: {'PASS' if ok else 'FAIL'} (paper must beat original)")
-        k = np.mean(errors[name, "peak"])
-        peak_wins = sum(a < b for a, b in zip(errors[name, "peak"], errors[name, "original"], strict=True))
-        report(f"  - peak variant (p5 at the exact peak of Eq. 4's weight): {100 * k:.2f} %, better than the "
-               f"original on {peak_wins}/{len(seeds)} materials: {'better' if k < o else 'not better'} on the mean")
+        report(f"- {name}: {default} fetch {100 * p:.2f} % vs original {100 * o:.2f} % (mean); {default} better on "
+               f"{wins}/{len(seeds)} materials: {'PASS' if ok else 'FAIL'} (the paper's strategy must win)")
+        k = np.mean(errors[name, "paper"])
+        paper_wins = sum(a < b for a, b in zip(errors[name, "paper"], errors[name, "original"], strict=True))
+        report(f"  - paper fetch as printed (p5 on the average direction): {100 * k:.2f} %, better than the "
+               f"original on {paper_wins}/{len(seeds)} materials: {'better' if k < o else 'not better'} on the mean")
     report("")
-    report("<details><summary>per material (relative RMSE, %; paper / peak / original)</summary>")
+    report("<details><summary>per material (relative RMSE, %; peak / paper / original)</summary>")
     report("")
     report("| seed | r min | r mean | SS | " + " | ".join(BENCH_PATTERNS) + " |")
     report("|---|---|---|---|" + "---|" * len(BENCH_PATTERNS))
@@ -382,8 +387,8 @@ def main(argv: list[str] | None = None) -> int:
     report("")
     for line in machine_lines(["benchmarks/bench_render.py"] + argv):
         report(line)
-    report("- background load: a training job (`svbrdf-train`) and other engineers' work share these cores, "
-           "so absolute times are noisy; compare the ratios, measured side by side")
+    report("- these cores are shared (see the load averages and the note), so absolute times are noisy; "
+           "compare the ratios, measured side by side")
     if args.note:
         report(f"- note: {args.note}")
     report("")

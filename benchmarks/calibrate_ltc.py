@@ -6,11 +6,13 @@ pattern on specular-only materials (diffuse albedo set to 0, so the grazing-angl
 only thing that differs between grid points), minimising the mean over materials of the
 per-material relative RMSE (``RMSE / mean of exact``).
 
-Stage 2, ``LOD_SCALE`` and ``BIAS_MAX`` (Eq. 5's ``b_max``): a grid search with the best
-``(a, b)`` on the full materials under the step-edge and smooth patterns, minimising the mean of
-the two patterns' mean relative RMSE (paper fetch). The best ``LOD_SCALE`` for the original
-fetch alone is reported too (``BIAS_MAX`` does not act there), and the blocky-noise pattern,
-not used by the fit, is a held-out check of the defaults against the best values.
+Stage 2, for each fetch (paper, original, peak), the level-of-detail scales of the specular and
+of the diffuse fetch (``LOD_SCALE``, ``LOD_SCALE_DIFFUSE``): a grid search with the default
+``(a, b)`` (``ltcrender/ltc.py`` says why it is not stage 1's best) on the full materials
+under the step-edge and smooth patterns, minimising the mean of the two patterns' mean relative
+RMSE; then ``BIAS_MAX`` (Eq. 5's ``b_max``, which does not act on the
+original fetch) at the best scales. The blocky-noise pattern, not used by the fit, is a held-out
+check of the defaults against the best values.
 
 The materials are training-range procedural materials (``procedural.train_seed(i)``), not the
 test seeds the render benchmark reports on, so that benchmark stays an independent check. Exact
@@ -20,7 +22,7 @@ renders are cached (``--cache``, shared with ``bench_render.py``). The constants
 
 Example::
 
-    python benchmarks/calibrate_ltc.py --materials 10 --size 64
+    python benchmarks/calibrate_ltc.py --materials 16 --size 128
 """
 
 from __future__ import annotations
@@ -46,7 +48,9 @@ from benchmarks_md import write_section  # noqa: E402
 SECTION = "calibrate"
 DELTA_A_GRID = (0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 32.0)
 DELTA_B_GRID = (-4.0, -3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0)
-LOD_SCALE_GRID = (0.25, 0.35, 0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95, 1.0, 1.2, 1.5, 2.0)
+LOD_SCALE_GRID = (0.5, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15, 1.2, 1.3, 1.5)
+# Finer: the diffuse fetch lands between the two coarsest levels, where the error is steep.
+LOD_SCALE_DIFFUSE_GRID = (0.5, 0.6, 0.65, 0.675, 0.7, 0.725, 0.75, 0.775, 0.8, 0.825, 0.85, 0.9, 1.0, 1.2)
 BIAS_MAX_GRID = (0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.5, 5.0, 20.0, 1e6)
 
 
@@ -61,6 +65,14 @@ def flatness(values: np.ndarray, within: float = 5e-4) -> str:
     """How many grid cells are within ``within`` (absolute, 0.05 percentage points) of the best."""
     n = int(np.sum(values <= values.min() + within))
     return f"{n} of {values.size} grid cells are within {100 * within:.2f} points of the best."
+
+
+def one_scale_text(per) -> str:
+    """The best of the grid cells whose two scales are equal."""
+    same = [(np.mean([c["step"], c["smooth"]]), s) for i, s in enumerate(LOD_SCALE_GRID)
+            for j, d in enumerate(LOD_SCALE_DIFFUSE_GRID) if s == d for c in [per[i][j]]]
+    e, s = min(same)
+    return f"{100 * e:.2f} % at {s:g}"
 
 
 def grid_table(report, rows, cols, values: np.ndarray, row_name: str, col_name: str, marks: dict) -> None:
@@ -83,10 +95,10 @@ def main(argv: list[str] | None = None) -> int:
 
     argv = sys.argv[1:] if argv is None else argv
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                     epilog="example: python benchmarks/calibrate_ltc.py --materials 10 --size 64")
-    parser.add_argument("--materials", type=int, default=10, help="number of materials (default 10)")
+                                     epilog="example: python benchmarks/calibrate_ltc.py --materials 16 --size 128")
+    parser.add_argument("--materials", type=int, default=16, help="number of materials (default 16)")
     parser.add_argument("--first-seed", type=int, default=0, help="first training index (default 0)")
-    parser.add_argument("--size", type=int, default=64, help="map size (default 64)")
+    parser.add_argument("--size", type=int, default=128, help="map size (default 128, as bench_render)")
     parser.add_argument("--pattern-size", type=int, default=256, help="pattern size (default 256)")
     parser.add_argument("--cache", type=Path, default=DEFAULT_CACHE,
                         help=f"exact-render cache (default {DEFAULT_CACHE})")
@@ -105,7 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     maps = procedural.generate_batch(seeds, args.size)
     spec_only = maps.clone()
     spec_only[:, 3:6] = 0
-    defaults = {"delta_a": ltc.DELTA_A, "delta_b": ltc.DELTA_B, "lod_scale": ltc.LOD_SCALE, "bias_max": ltc.BIAS_MAX}
+    defaults = {"delta_a": ltc.DELTA_A, "delta_b": ltc.DELTA_B, "lod_scale": ltc.LOD_SCALE,
+                "lod_scale_diffuse": ltc.LOD_SCALE_DIFFUSE, "bias_max": ltc.BIAS_MAX}
     report("## LTC constants fitted to the exact renderer (`benchmarks/calibrate_ltc.py`)")
     report("")
     for line in machine_lines(["benchmarks/calibrate_ltc.py"] + argv):
@@ -149,55 +162,69 @@ def main(argv: list[str] | None = None) -> int:
            f"no correction, Delta = 1: {100 * no_delta:.2f} %). {flatness(err1)}")
     report("")
 
-    # Stage 2: LOD_SCALE and BIAS_MAX on the step and smooth patterns, paper fetch.
-    def objective(fetch: str, lod_scale: float, bias_max: float, names=("step", "smooth")) -> dict:
-        opts = ltc.LTCOptions(fetch=fetch, delta_a=best_a, delta_b=best_b, lod_scale=lod_scale, bias_max=bias_max)
+    # Stage 2: the two LOD scales (specular, diffuse) on the step and smooth patterns, for each
+    # fetch; then BIAS_MAX at the best scales (it acts on the paper and peak fetches only).
+    def objective(opts, names=("step", "smooth")) -> dict:
         return {n: mean_error(maps, patterns[n], exact[n], opts) for n in names}
 
-    per = [[objective("paper", s, bm) for bm in BIAS_MAX_GRID] for s in LOD_SCALE_GRID]
-    err2 = np.array([[(c["step"] + c["smooth"]) / 2 for c in row] for row in per])
-    i2, j2 = np.unravel_index(np.argmin(err2), err2.shape)
-    best_s, best_bm = LOD_SCALE_GRID[i2], BIAS_MAX_GRID[j2]
-    marks = {}
-    if defaults["lod_scale"] in LOD_SCALE_GRID and defaults["bias_max"] in BIAS_MAX_GRID:
-        marks[LOD_SCALE_GRID.index(defaults["lod_scale"]), BIAS_MAX_GRID.index(defaults["bias_max"])] = " (d)"
-    report(f"### Stage 2: LOD_SCALE and BIAS_MAX, paper fetch, a = {best_a:g}, b = {best_b:g}, full materials")
-    report("")
-    report("Mean of the step-edge and smooth patterns' mean relative RMSE (%); (d) the current default, bold the best.")
-    report("")
-    grid_table(report, LOD_SCALE_GRID, BIAS_MAX_GRID, err2, "lod_scale", "bias_max", marks)
-    report("")
-    b = per[i2][j2]
-    report(f"Best: LOD_SCALE = {best_s:g}, BIAS_MAX = {best_bm:g}: {100 * err2[i2, j2]:.2f} % "
-           f"(step {100 * b['step']:.2f} %, smooth {100 * b['smooth']:.2f} %). {flatness(err2)} "
-           f"(BIAS_MAX = 1e6 is Eq. 5's bias switched off.)")
-    report("")
-    orig = [objective("original", s, base.bias_max) for s in LOD_SCALE_GRID]
-    orig_err = [(c["step"] + c["smooth"]) / 2 for c in orig]
-    k = int(np.argmin(orig_err))
-    report("Original (TPR-LTC) fetch, same objective, over LOD_SCALE alone: "
-           + ", ".join(f"{s:g}: {100 * e:.2f}" for s, e in zip(LOD_SCALE_GRID, orig_err, strict=True))
-           + f" (%); best LOD_SCALE = {LOD_SCALE_GRID[k]:g}: {100 * orig_err[k]:.2f} %.")
-    report("")
+    def options(fetch: str, spec: float, diffuse: float, bias_max: float):
+        return ltc.LTCOptions(fetch=fetch, delta_a=base.delta_a, delta_b=base.delta_b, lod_scale=spec,
+                              lod_scale_diffuse=diffuse, bias_max=bias_max)
+
+    best = {}
+    for fetch in ltc.FETCHES:
+        per = [[objective(options(fetch, s, d, base.bias_max)) for d in LOD_SCALE_DIFFUSE_GRID] for s in LOD_SCALE_GRID]
+        err2 = np.array([[(c["step"] + c["smooth"]) / 2 for c in row] for row in per])
+        i2, j2 = np.unravel_index(np.argmin(err2), err2.shape)
+        spec, diffuse = LOD_SCALE_GRID[i2], LOD_SCALE_DIFFUSE_GRID[j2]
+        bias_errors = []
+        if fetch != "original":
+            bias_errors = [np.mean(list(objective(options(fetch, spec, diffuse, bm)).values())) for bm in BIAS_MAX_GRID]
+        bm = BIAS_MAX_GRID[int(np.argmin(bias_errors))] if bias_errors else base.bias_max
+        best[fetch] = options(fetch, spec, diffuse, bm)
+        marks = {}
+        if defaults["lod_scale"] in LOD_SCALE_GRID and defaults["lod_scale_diffuse"] in LOD_SCALE_DIFFUSE_GRID:
+            marks[LOD_SCALE_GRID.index(defaults["lod_scale"]),
+                  LOD_SCALE_DIFFUSE_GRID.index(defaults["lod_scale_diffuse"])] = " (d)"
+        report(f"### Stage 2 ({fetch} fetch): LOD_SCALE (specular) and LOD_SCALE_DIFFUSE, the default "
+               f"a = {base.delta_a:g}, b = {base.delta_b:g}, BIAS_MAX = {base.bias_max:g}, full materials")
+        report("")
+        report("Mean of the step-edge and smooth patterns' mean relative RMSE (%); (d) the current default "
+               "scales, bold the best.")
+        report("")
+        grid_table(report, LOD_SCALE_GRID, LOD_SCALE_DIFFUSE_GRID, err2, "specular", "diffuse", marks)
+        report("")
+        c = per[i2][j2]
+        report(f"Best: LOD_SCALE = {spec:g}, LOD_SCALE_DIFFUSE = {diffuse:g}: {100 * err2[i2, j2]:.2f} % "
+               f"(step {100 * c['step']:.2f} %, smooth {100 * c['smooth']:.2f} %). {flatness(err2)} "
+               f"One scale for both: {one_scale_text(per)}.")
+        if bias_errors:
+            report("")
+            report("BIAS_MAX at those scales: " + ", ".join(f"{b:g}: {100 * e:.2f}" for b, e in
+                                                         zip(BIAS_MAX_GRID, bias_errors, strict=True))
+                   + f" (%); best {bm:g} (1e6 switches Eq. 5's bias off).")
+        report("")
 
     # Summary and the held-out noise pattern.
     report("### Summary (relative RMSE, mean over materials, %)")
     report("")
     report("| constants | step | smooth | noise (held out) | specular-only constant |")
     report("|---|---|---|---|---|")
-    rows = [("current defaults (paper fetch)", ltc.LTCOptions()),
-            ("best (paper fetch)", ltc.LTCOptions(delta_a=best_a, delta_b=best_b, lod_scale=best_s, bias_max=best_bm)),
-            ("original fetch, defaults", ltc.LTCOptions(fetch="original")),
-            ("original fetch, its best LOD_SCALE", ltc.LTCOptions(fetch="original", delta_a=best_a, delta_b=best_b,
-                                                                  lod_scale=LOD_SCALE_GRID[k]))]
+    rows = [(f"current defaults ({ltc.LTCOptions().fetch} fetch)", ltc.LTCOptions())]
+    for fetch, opts in best.items():
+        rows.append((f"{fetch} fetch, its best: LOD_SCALE {opts.lod_scale:g}, LOD_SCALE_DIFFUSE "
+                     f"{opts.lod_scale_diffuse:g}, BIAS_MAX {opts.bias_max:g}", opts))
     for label, opts in rows:
-        e = {n: mean_error(maps, patterns[n], exact[n], opts) for n in ("step", "smooth", "noise")}
+        e = objective(opts, ("step", "smooth", "noise"))
         c = mean_error(spec_only, patterns["constant"], exact_spec, opts)
         report(f"| {label} | {100 * e['step']:.2f} | {100 * e['smooth']:.2f} | {100 * e['noise']:.2f} "
                f"| {100 * c:.2f} |")
     report("")
-    report(f"**Best values: DELTA_A = {best_a:g}, DELTA_B = {best_b:g}, LOD_SCALE = {best_s:g}, "
-           f"BIAS_MAX = {best_bm:g}** (not applied to `ltcrender/ltc.py` by this script).")
+    chosen = best[ltc.LTCOptions().fetch]
+    report(f"**Best values: DELTA_A = {best_a:g}, DELTA_B = {best_b:g} (stage 1); with the default (a, b), "
+           f"for the {chosen.fetch} fetch LOD_SCALE = {chosen.lod_scale:g}, LOD_SCALE_DIFFUSE = "
+           f"{chosen.lod_scale_diffuse:g}, BIAS_MAX = {chosen.bias_max:g}** "
+           "(not applied to `ltcrender/ltc.py` by this script).")
     report("")
     report(load_line("at the end"))
     report(f"- wall time {time.perf_counter() - t0:.0f} s")

@@ -144,7 +144,7 @@ def _save_atomically(fig, out: Path) -> None:
 
 
 def make_figure(seed: int, pattern_spec: str, size: int, out: Path, pixel: tuple[int, int] | None = None,
-                pattern_size: int = BENCH_PATTERN_SIZE, fetch: str = "paper", supersample: int | None = None,
+                pattern_size: int = BENCH_PATTERN_SIZE, fetch: str | None = None, supersample: int | None = None,
                 diffuse_gradient: bool = False) -> dict:
     """Render, compare and draw (see the module docstring); returns the numbers it printed."""
     import matplotlib
@@ -167,6 +167,7 @@ def make_figure(seed: int, pattern_spec: str, size: int, out: Path, pixel: tuple
     if not (0 <= pixel[0] < size and 0 <= pixel[1] < size):
         raise ValueError(f"--pixel: ({pixel[0]}, {pixel[1]}) outside the {size} x {size} image")
     pattern = load_pattern(pattern_spec, pattern_size)
+    fetch = fetch or ltc.LTCOptions.fetch
     options = ltc.LTCOptions(fetch=fetch, diffuse_gradient=diffuse_gradient)
     svbrdf = generate(seed, size)[None]
     ss = auto_supersample(svbrdf, pattern.shape) if supersample is None else supersample
@@ -269,9 +270,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pixel", type=_pixel, default=None, help="I,J: row, column of the pixel whose "
                         "gradient is drawn (default the centre)")
     parser.add_argument("--pattern-size", type=int, default=BENCH_PATTERN_SIZE, help="pattern size (default 256)")
-    from .ltc import FETCHES
+    from .ltc import FETCHES, LTCOptions
 
-    parser.add_argument("--fetch", choices=tuple(FETCHES), default="paper", help="LTC fetch (default paper)")
+    parser.add_argument("--fetch", choices=tuple(FETCHES), default=LTCOptions.fetch,
+                        help=f"LTC fetch (default {LTCOptions.fetch})")
     parser.add_argument("--supersample", type=int, default=None, help="exact renderer's supersampling "
                         "(default automatic)")
     parser.add_argument("--diffuse-gradient", action="store_true", help="keep the diffuse term's gradient "

@@ -36,15 +36,24 @@ RECORD_STRIDE = 12  # kernels/ltc_render.cl
 LANES = {"float": 16, "double": 8}
 # The forward kernel's work-group size (global sizes are padded to a multiple of it).
 RENDER_LOCAL_SIZE = 32
-SCENE_STRIDE = 21
+SCENE_STRIDE = 22
 # Eq. 6's constants: Delta = sigmoid(2 (a cos theta + b)). benchmarks/calibrate_ltc.py finds the
-# objective flat in (a, b) on its 10 training materials (best a = 6, b = -2, 1.21 % vs 1.27 % here),
-# while b = -2 costs up to 22 points on bumpy rough metals of the test set: b = -0.5 is kept.
+# objective shallow in (a, b) on its training materials (16 at 128 x 128: best a = 4, b = -1,
+# 1.48 % vs 1.69 % here; 10 at 64 x 64: a = 6, b = -2), while both darken bumpy rough metals of the
+# test set (bench_render, constant pattern: worst material 9.1 % here, 19.3 % and 25.9 % there):
+# b = -0.5 is kept.
 DELTA_A, DELTA_B = 6.0, -0.5
 # Level of detail = log2(LOD_SCALE * d * max(Hp, Wp)), d the light plane's distance over the
-# light's size in LTC space (the lobe's footprint on the plane). See benchmarks/calibrate_ltc.py.
-LOD_SCALE = 0.8
-# b_max of Eq. 5, in texture units: a p5 clamped this far uses the coarsest level.
+# light's size in LTC space (the lobe's footprint on the plane), for the specular fetch; the
+# diffuse fetch (the clamped cosine about the normal, M = I) has its own scale: its footprint
+# covers most of the screen and lands between the two coarsest levels, where one scale for both
+# lobes costs 1.3 points (benchmarks/calibrate_ltc.py, stage 2, peak fetch, mean of the step and
+# smooth patterns on its 16 training materials at 128 x 128: 8.65 % with one scale at 0.8,
+# 7.38 % with these two; the best grid cell, 1.05 / 0.75, is 7.37 %).
+LOD_SCALE = 1.1
+LOD_SCALE_DIFFUSE = 0.75
+# b_max of Eq. 5, in texture units: a p5 clamped this far uses the coarsest level. With the peak
+# fetch the objective is flat beyond 1 (7.37 % at 2.5, 7.34 % with the bias off).
 BIAS_MAX = 2.5
 # The fetch backward uses one private pyramid buffer per part (see fetch_backward_parts);
 # at most this many bytes for all of them.
@@ -57,13 +66,16 @@ POOL_MAX_BYTES = 256 << 20
 class LTCOptions:
     """Choices of the online renderer; the defaults are the paper's."""
 
-    fetch: str = "paper"  # "paper" (Eq. 4-5), "original" (Heitz et al. 2016), or "peak": the paper's
-    #                       fetch with p5 from the exact peak of Eq. 4's weight (kernels/ltc_shade_terms.h)
+    # "peak" (default): the paper's fetch (Eq. 4-5) with p5 at the exact peak of Eq. 4's weight on
+    # the light plane (kernels/ltc_shade_terms.h); "paper": p5 where the average direction meets
+    # the plane, as the paper prints it; "original": Heitz et al. 2016's fetch.
+    fetch: str = "peak"
     diffuse_gradient: bool = False  # the paper truncates the diffuse term's gradient
     delta_a: float = DELTA_A
     delta_b: float = DELTA_B
-    lod_scale: float = LOD_SCALE
+    lod_scale: float = LOD_SCALE  # of the specular fetch
     bias_max: float = BIAS_MAX
+    lod_scale_diffuse: float = LOD_SCALE_DIFFUSE
     precision: str = "float"
 
     def __post_init__(self) -> None:
@@ -71,8 +83,8 @@ class LTCOptions:
             raise ValueError(f"fetch: expected one of {', '.join(FETCHES)}, got {self.fetch!r}")
         if self.precision not in ("float", "double"):
             raise ValueError(f"precision: expected 'float' or 'double', got {self.precision!r}")
-        if not (self.lod_scale > 0 and self.bias_max > 0):
-            raise ValueError("lod_scale and bias_max: must be positive")
+        if not (self.lod_scale > 0 and self.bias_max > 0 and self.lod_scale_diffuse > 0):
+            raise ValueError("lod_scale, lod_scale_diffuse and bias_max: must be positive")
 
 
 def pyramid_layout(height: int, width: int) -> np.ndarray:
@@ -96,7 +108,8 @@ def pyramid_size(layout: np.ndarray) -> int:
 
 def scene_params(setup: CaptureSetup, opts: LTCOptions) -> np.ndarray:
     p = np.concatenate([setup.light_corners().reshape(-1), setup.camera_position(),
-                        [setup.s, setup.intensity, opts.delta_a, opts.delta_b, opts.lod_scale, opts.bias_max]])
+                        [setup.s, setup.intensity, opts.delta_a, opts.delta_b, opts.lod_scale, opts.bias_max,
+                        opts.lod_scale_diffuse]])
     assert p.size == SCENE_STRIDE
     return p
 

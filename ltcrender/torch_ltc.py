@@ -122,14 +122,14 @@ def weight_peak(plane_normal: torch.Tensor, plane_offset: torch.Tensor) -> torch
 
 
 def _fetch_point(q: torch.Tensor, mode: int, n_levels: int, texels: int,
-                 opts: LTCOptions, eps: float) -> torch.Tensor:
+                 opts: LTCOptions, lod_scale: float, eps: float) -> torch.Tensor:
     e1, e2 = q[:, 1] - q[:, 0], q[:, 3] - q[:, 0]
     nrm = torch.cross(e1, e2, dim=-1)
     area = nrm.norm(dim=-1)
     np_ = nrm / area[:, None]
     signed = (np_ * q[:, 0]).sum(-1)
     lod_max = float(n_levels - 1)
-    lod = torch.log2((opts.lod_scale * signed.abs() / area.sqrt() * texels).clamp_min(1.0)).clamp(0, lod_max)
+    lod = torch.log2((lod_scale * signed.abs() / area.sqrt() * texels).clamp_min(1.0)).clamp(0, lod_max)
     foot = np_ * signed[:, None]
     if mode == FETCHES["original"]:
         uv = _plane_uv(q, foot).clamp(0, 1)
@@ -224,12 +224,12 @@ def render_torch(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetu
     diffuse_levels = levels if opts.diffuse_gradient else [lv.detach() for lv in levels]
     ff_s = _clipped_integral(qt, eps)
     e_spec = ff_s[:, 2].clamp_min(0)
-    fs = _fetch_point(qt, mode, len(layout), texels, opts, eps)
+    fs = _fetch_point(qt, mode, len(layout), texels, opts, opts.lod_scale, eps)
     delta = 1 / (1 + torch.exp(-2 * (opts.delta_a * cos_v + opts.delta_b)))
     spec_w = setup.intensity * (delta * e_spec)[:, None] * (ks * e[:, 4:5] + (1 - ks) * e[:, 5:6])
     ff_d = _clipped_integral(q, eps)
     e_diff = ff_d[:, 2].clamp_min(0)
-    fd = _fetch_point(q, mode, len(layout), texels, opts, eps)
+    fd = _fetch_point(q, mode, len(layout), texels, opts, opts.lod_scale_diffuse, eps)
     diff_w = setup.intensity * e_diff[:, None] * kd
     color = spec_w * _trilinear(levels, fs) + diff_w * _trilinear(diffuse_levels, fd)
     color = torch.where((cos_v > 0)[:, None], color, torch.zeros_like(color))

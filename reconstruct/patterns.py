@@ -1,7 +1,13 @@
 """Light patterns: the learned one's parametrisation and the fixed ones of the paper's ablation.
 
 The learned pattern is ``sigmoid(logits)``, so it always lies in (0, 1) and gradient steps never
-have to be clipped; zero logits are the paper's uniform grey start (0.5). Fixed patterns
+have to be clipped; zero logits are the paper's uniform grey start (0.5). The ``centred``
+parametrisation subtracts each channel's mean logit first: under purely relative sensor noise a
+channel's overall gain carries no information (the render is linear in the pattern), yet its
+gradient is the largest and most consistent one, and with free gains it drives the channels into
+the sigmoid's flat tails within a few hundred steps, where the spatial structure can no longer
+grow (the 3000-step ablation of session 3 ended as a uniform yellow screen). Centred logits keep
+every channel's gain fixed and leave only the structure to learn. Fixed patterns
 (Table 2): constant, linear light (a bright bar across the screen), step edge (Wang et al.
 2011), point light (a point source at the screen's centre, rendered with the point-light
 renderer), and a picked pattern read from an image (:func:`hand_picked_pattern` makes the one
@@ -30,7 +36,17 @@ def logits_from_pattern(pattern: torch.Tensor, eps: float = 1e-4) -> torch.Tenso
     return torch.log(p) - torch.log1p(-p)
 
 
-def pattern_from_logits(logits: torch.Tensor) -> torch.Tensor:
+PATTERN_PARAMETRIZATIONS = ("sigmoid", "centred")
+
+
+def pattern_from_logits(logits: torch.Tensor, parametrization: str = "sigmoid") -> torch.Tensor:
+    """``[3, Hp, Wp]`` logits -> pattern in (0, 1): ``sigmoid(logits)``, or with ``"centred"``
+    ``sigmoid(logits - per-channel mean of logits)`` (module docstring)."""
+    if parametrization == "centred":
+        logits = logits - logits.mean(dim=(1, 2), keepdim=True)
+    elif parametrization != "sigmoid":
+        raise ValueError(f"parametrization: expected one of {', '.join(PATTERN_PARAMETRIZATIONS)}, "
+                         f"got {parametrization!r}")
     return torch.sigmoid(logits)
 
 

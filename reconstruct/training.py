@@ -64,6 +64,7 @@ class TrainConfig:
     pattern_size: int = 256
     lr: float = 5e-4  # network (Adam)
     pattern_lr: float = 0.02  # pattern logits (Adam)
+    pattern_parametrization: str = "sigmoid"  # or "centred": each channel's gain fixed (patterns.py)
     critic_lr: float = 1e-4
     lr_schedule: str = "constant"  # or "cosine": every learning rate decays to 0 at `steps` ...
     lr_decay_from: int = 0  # ... along a half cosine starting at this step
@@ -98,6 +99,9 @@ class TrainConfig:
                      "perturb_intensity"):
             if not getattr(self, name) >= 0:
                 raise InputError(f"config: {name} must be >= 0, got {getattr(self, name)!r}")
+        if self.pattern_parametrization not in patterns.PATTERN_PARAMETRIZATIONS:
+            raise InputError(f"config: pattern_parametrization must be one of "
+                             f"{', '.join(patterns.PATTERN_PARAMETRIZATIONS)}, got {self.pattern_parametrization!r}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise InputError(f"config: lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
         if not (isinstance(self.lr_decay_from, int) and 0 <= self.lr_decay_from < self.steps):
@@ -189,14 +193,16 @@ def load_config(path: str | os.PathLike | None = None, overrides: dict | None = 
 
 
 class PatternParameter(torch.nn.Module):
-    """The learnable pattern, ``sigmoid(logits)`` (uniform grey 0.5 at the start)."""
+    """The learnable pattern, ``sigmoid(logits)`` or its centred form (``patterns``), uniform grey
+    0.5 at the start."""
 
-    def __init__(self, size: int) -> None:
+    def __init__(self, size: int, parametrization: str = "sigmoid") -> None:
         super().__init__()
+        self.parametrization = parametrization
         self.logits = torch.nn.Parameter(torch.zeros(3, size, size))
 
     def forward(self) -> torch.Tensor:
-        return patterns.pattern_from_logits(self.logits)
+        return patterns.pattern_from_logits(self.logits, self.parametrization)
 
 
 def _world() -> tuple[int, int]:
@@ -219,7 +225,8 @@ class Trainer:
         self.net = SVBRDFNet(**config.network)
         self.critic = PatchCritic() if config.critic and config.adversarial_weight > 0 else None
         self.learned = config.pattern == "learned"
-        self.pattern_module = PatternParameter(config.pattern_size) if self.learned else None
+        self.pattern_module = (PatternParameter(config.pattern_size, config.pattern_parametrization)
+                               if self.learned else None)
         if config.pattern.startswith("picked:"):
             self.fixed = patterns.read_pattern(config.pattern.split(":", 1)[1], config.pattern_size)
         elif not self.learned:

@@ -136,6 +136,31 @@ def test_forward_and_backward_match_oracle(mats, kind, psize, fetch, dg, setup):
     assert rel_err(grad, ref_grad) <= BACKWARD_TOL
 
 
+@pytest.mark.parametrize("fetch", ["paper", "peak"])
+def test_specular_and_diffuse_lod_scales_act_on_their_own_fetch(fetch):
+    svbrdf = materials("procedural")
+    pattern = make_pattern("texel", 32, 32, seed=3)
+    weights = torch.randn(svbrdf.shape[0], 3, *svbrdf.shape[2:], generator=torch.Generator().manual_seed(5))
+    split = LTCOptions(fetch=fetch, lod_scale=0.6, lod_scale_diffuse=1.1, diffuse_gradient=True)
+    image, grad = opencl_and_grad(svbrdf, pattern, CaptureSetup(), split, weights)
+    ref_image, ref_grad = oracle_and_grad(svbrdf, pattern, CaptureSetup(), split, weights)
+    assert rel_err(image, ref_image) <= FORWARD_TOL and rel_err(grad, ref_grad) <= BACKWARD_TOL
+    # without a diffuse albedo the diffuse scale changes nothing, and the specular scale does
+    no_diffuse = svbrdf.clone()
+    no_diffuse[:, 3:6] = 0
+    base = render(no_diffuse, pattern, options=LTCOptions(fetch=fetch, lod_scale=0.6, lod_scale_diffuse=0.6))
+    assert torch.equal(render(no_diffuse, pattern, options=split), base)
+    assert rel_err(render(no_diffuse, pattern, options=LTCOptions(fetch=fetch, lod_scale=1.1)), base) > 1e-3
+    # with the specular term switched off by Delta, the other way round
+    dark = dict(fetch=fetch, delta_b=-1e3)
+    def dark_render(spec: float, diffuse: float) -> torch.Tensor:
+        return render(svbrdf, pattern, options=LTCOptions(**dark, lod_scale=spec, lod_scale_diffuse=diffuse))
+
+    base = dark_render(0.6, 0.6)
+    assert torch.equal(dark_render(1.1, 0.6), base)
+    assert rel_err(dark_render(0.6, 1.1), base) > 1e-3
+
+
 def test_back_facing_texels_are_black():
     svbrdf = grazing_material()
     setup = CaptureSetup()
@@ -448,6 +473,8 @@ def test_bad_method_and_options_raise():
         LTCOptions(precision="half")
     with pytest.raises(ValueError, match="lod_scale"):
         LTCOptions(lod_scale=0.0)
+    with pytest.raises(ValueError, match="lod_scale_diffuse"):
+        LTCOptions(lod_scale_diffuse=-1.0)
 
 
 def test_good_inputs_render_and_keep_inputs():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 import ltcrender
@@ -53,3 +54,25 @@ def test_a_point_light_model_is_evaluated_under_its_point_light(tmp_path):
     images = render_images(maps, model.pattern, model.setup, "exact", kind=model.pattern_kind)
     assert float(images.mean()) > 0
     assert torch.equal(images, patterns.render_under(maps, model.pattern, model.setup, "point"))
+
+
+def test_centred_parametrisation_fixes_each_channel_gain_and_keeps_the_structure():
+    torch.manual_seed(0)
+    logits = torch.randn(3, 16, 16) + torch.tensor([4.0, -3.0, 1.0])[:, None, None]
+    centred = patterns.pattern_from_logits(logits, "centred")
+    # a per-channel offset of the logits (a gain change) is invisible to the centred form ...
+    shifted = patterns.pattern_from_logits(logits + torch.tensor([2.0, -5.0, 0.5])[:, None, None], "centred")
+    assert torch.allclose(centred, shifted, atol=1e-6)
+    # ... which equals the plain sigmoid of the mean-free logits, whose per-channel mean is 0
+    free = logits - logits.mean(dim=(1, 2), keepdim=True)
+    assert torch.allclose(centred, torch.sigmoid(free), atol=1e-7)
+    assert not torch.allclose(patterns.pattern_from_logits(logits), centred, atol=1e-2)
+    # the gradient reaching the logits has no per-channel mean: gains never move
+    p = logits.clone().requires_grad_(True)
+    (patterns.pattern_from_logits(p, "centred") * torch.rand(3, 16, 16)).sum().backward()
+    assert p.grad.mean(dim=(1, 2)).abs().max() < 1e-6
+    assert p.grad.abs().max() > 1e-3
+    # zero logits are the uniform grey start in both forms
+    assert torch.equal(patterns.pattern_from_logits(torch.zeros(3, 4, 4), "centred"), torch.full((3, 4, 4), 0.5))
+    with pytest.raises(ValueError, match="parametrization"):
+        patterns.pattern_from_logits(logits, "tanh")
