@@ -64,7 +64,8 @@ POOL_MAX_BYTES = 256 << 20
 
 @dataclass(frozen=True)
 class LTCOptions:
-    """Choices of the online renderer; the defaults are the paper's."""
+    """Choices of the online renderer; the defaults are the paper's method (with p5 at the fetch
+    weight's exact peak) and the constants calibrated against the exact renderer."""
 
     # "peak" (default): the paper's fetch (Eq. 4-5) with p5 at the exact peak of Eq. 4's weight on
     # the light plane (kernels/ltc_shade_terms.h); "paper": p5 where the average direction meets
