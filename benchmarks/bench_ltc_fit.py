@@ -44,6 +44,7 @@ from ltcrender.tables import LTCTable  # noqa: E402
 DEFAULT_BENCHMARKS = REPO / "BENCHMARKS.md"
 SECTION = "ltc-fit"
 TARGET_SECONDS = 8.0
+FRESNEL_OBJECTIVE_F0 = 0.04  # the Schlick F0 of the accuracy test
 # Quoted from the issue for context (not measured here): Heitz et al.'s fitLTC, 64 x 64 table,
 # 32 x 32 samples, on their test lights; their single-threaded C++ fitter on this machine.
 REFERENCE_FIGURES = {"f1_rms": 1.46, "f1_median": 2.0, "schlick_rms": 8.3, "schlick_median": 2.7, "seconds": 80.0}
@@ -133,6 +134,16 @@ def main(argv: list[str] | None = None) -> int:
     fits.append((f"reference (3 params, fitLTC), {s} x {s}", s, "reference", times, result, table))
     print(f"fit {args.size}x{args.size}, reference, samples {s}: " + ", ".join(f"{t:.2f}" for t in times) + " s",
           flush=True)
+    # The single-matrix split (CONVENTIONS section 5) shares one shape between the F = 1 lobe and the
+    # Schlick-weighted one: fitting to both (`ltc-fit --fresnel-f0 0.04`) moves along that trade-off.
+    for parametrization, label in (("tilted", "tilted (4 params)"), ("reference", "reference (3 params)")):
+        opts = fitting.FitOptions(size=args.size, samples=s, parametrization=parametrization,
+                                  fresnel_f0=FRESNEL_OBJECTIVE_F0)
+        times, result, table = timed_fit(opts, args.repeat)
+        fits.append((f"{label}, {s} x {s}, F = 1 and Schlick F0 = {FRESNEL_OBJECTIVE_F0:g} in the objective "
+                     f"(`--fresnel-f0 {FRESNEL_OBJECTIVE_F0:g}`)", s, parametrization, times, result, table))
+        print(f"fit {args.size}x{args.size}, {parametrization}, fresnel-f0 {FRESNEL_OBJECTIVE_F0:g}: "
+              + ", ".join(f"{t:.2f}" for t in times) + " s", flush=True)
 
     t0 = time.perf_counter()
     cases = validation.random_quad_cases(args.cases, seed=0)
@@ -152,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     f1, schlick = figures(shipped, cases, ref_f1, ref_schlick)
     rows_acc.append(f"| shipped table (`{shipped.metadata.get('ltc_command', '?')}`) | {pct(f1.relative_rms)} | "
                     f"{pct(f1.median_relative)} | {pct(schlick.relative_rms)} | {pct(schlick.median_relative)} |")
-    default = next((f for f in fits if f[1] == 32 and f[2] == "tilted"), fits[0])
+    default = next((f for f in fits if f[1] == 32 and f[2] == "tilted"), fits[0])  # the first: F = 1 only
     r = REFERENCE_FIGURES
     rows_acc.append(f"| *Heitz et al. fitLTC, 32 x 32 (quoted by the issue, their lights, not measured here)* | "
                     f"*{r['f1_rms']} %* | *{r['f1_median']} %* | *{r['schlick_rms']} %* | *{r['schlick_median']} %* |")
