@@ -67,10 +67,10 @@ def flatness(values: np.ndarray, within: float = 5e-4) -> str:
     return f"{n} of {values.size} grid cells are within {100 * within:.2f} points of the best."
 
 
-def one_scale_text(per) -> str:
-    """The best of the grid cells whose two scales are equal."""
-    same = [(np.mean([c["step"], c["smooth"]]), s) for i, s in enumerate(LOD_SCALE_GRID)
-            for j, d in enumerate(LOD_SCALE_DIFFUSE_GRID) if s == d for c in [per[i][j]]]
+def one_scale_text(values: np.ndarray) -> str:
+    """The best of the grid cells of ``values [spec, diffuse]`` whose two scales are equal."""
+    same = [(values[i, j], s) for i, s in enumerate(LOD_SCALE_GRID)
+            for j, d in enumerate(LOD_SCALE_DIFFUSE_GRID) if s == d]
     e, s = min(same)
     return f"{100 * e:.2f} % at {s:g}"
 
@@ -171,6 +171,10 @@ def main(argv: list[str] | None = None) -> int:
         return ltc.LTCOptions(fetch=fetch, delta_a=base.delta_a, delta_b=base.delta_b, lod_scale=spec,
                               lod_scale_diffuse=diffuse, bias_max=bias_max)
 
+    marks = {}
+    if defaults["lod_scale"] in LOD_SCALE_GRID and defaults["lod_scale_diffuse"] in LOD_SCALE_DIFFUSE_GRID:
+        marks[LOD_SCALE_GRID.index(defaults["lod_scale"]),
+              LOD_SCALE_DIFFUSE_GRID.index(defaults["lod_scale_diffuse"])] = " (d)"
     best = {}
     for fetch in ltc.FETCHES:
         per = [[objective(options(fetch, s, d, base.bias_max)) for d in LOD_SCALE_DIFFUSE_GRID] for s in LOD_SCALE_GRID]
@@ -182,10 +186,6 @@ def main(argv: list[str] | None = None) -> int:
             bias_errors = [np.mean(list(objective(options(fetch, spec, diffuse, bm)).values())) for bm in BIAS_MAX_GRID]
         bm = BIAS_MAX_GRID[int(np.argmin(bias_errors))] if bias_errors else base.bias_max
         best[fetch] = options(fetch, spec, diffuse, bm)
-        marks = {}
-        if defaults["lod_scale"] in LOD_SCALE_GRID and defaults["lod_scale_diffuse"] in LOD_SCALE_DIFFUSE_GRID:
-            marks[LOD_SCALE_GRID.index(defaults["lod_scale"]),
-                  LOD_SCALE_DIFFUSE_GRID.index(defaults["lod_scale_diffuse"])] = " (d)"
         report(f"### Stage 2 ({fetch} fetch): LOD_SCALE (specular) and LOD_SCALE_DIFFUSE, the default "
                f"a = {base.delta_a:g}, b = {base.delta_b:g}, BIAS_MAX = {base.bias_max:g}, full materials")
         report("")
@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
         c = per[i2][j2]
         report(f"Best: LOD_SCALE = {spec:g}, LOD_SCALE_DIFFUSE = {diffuse:g}: {100 * err2[i2, j2]:.2f} % "
                f"(step {100 * c['step']:.2f} %, smooth {100 * c['smooth']:.2f} %). {flatness(err2)} "
-               f"One scale for both: {one_scale_text(per)}.")
+               f"One scale for both: {one_scale_text(err2)}.")
         if bias_errors:
             report("")
             report("BIAS_MAX at those scales: " + ", ".join(f"{b:g}: {100 * e:.2f}" for b, e in
