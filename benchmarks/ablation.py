@@ -179,7 +179,8 @@ def main() -> None:
              f"{config.pattern_size}^2 pattern, seed {config.seed}, critic {'on' if config.critic else 'off'}, "
              f"learning rates {config.lr_schedule}"
              + (f" from step {config.lr_decay_from}" if config.lr_schedule == "cosine" else "")
-             + f", learned pattern parametrisation {config.pattern_parametrization})",
+             + f", learned pattern parametrisation {config.pattern_parametrization}"
+             + (f" on a {config.pattern_grid}^2 logit grid" if config.pattern_grid else "") + ")",
              f"- training wall time this invocation: {train_seconds / 60:.1f} min ({args.parallel} runs at once, "
              f"one core each); evaluation {eval_seconds:.0f} s",
              f"- scored on {len(seeds)} held-out procedural materials (seeds {seeds[0]}..{seeds[-1]}), inputs "

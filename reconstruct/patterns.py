@@ -39,6 +39,18 @@ def logits_from_pattern(pattern: torch.Tensor, eps: float = 1e-4) -> torch.Tenso
 PATTERN_PARAMETRIZATIONS = ("sigmoid", "centred")
 
 
+def upsample_logits(logits: torch.Tensor, size: int) -> torch.Tensor:
+    """``[3, g, g]`` logits -> ``[3, size, size]`` by bilinear interpolation (cell centres aligned,
+    edges clamped); the identity when ``g == size``. A coarse logit grid is the ablation's learned
+    pattern: Adam normalises each parameter's step, so with one logit per texel the texels that few
+    fetches reach take full-size steps on pure noise and the pattern turns to speckle; one logit per
+    block pools the gradient of all its texels."""
+    if logits.shape[-1] == size and logits.shape[-2] == size:
+        return logits
+    return torch.nn.functional.interpolate(logits[None], size=(size, size), mode="bilinear",
+                                           align_corners=False)[0]
+
+
 def pattern_from_logits(logits: torch.Tensor, parametrization: str = "sigmoid") -> torch.Tensor:
     """``[3, Hp, Wp]`` logits -> pattern in (0, 1): ``sigmoid(logits)``, or with ``"centred"``
     ``sigmoid(logits - per-channel mean of logits)`` (module docstring)."""

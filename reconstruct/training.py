@@ -65,6 +65,7 @@ class TrainConfig:
     lr: float = 5e-4  # network (Adam)
     pattern_lr: float = 0.02  # pattern logits (Adam)
     pattern_parametrization: str = "sigmoid"  # or "centred": each channel's gain fixed (patterns.py)
+    pattern_grid: int = 0  # 0: one logit per texel; N: N x N logits upsampled bilinearly (patterns.py)
     critic_lr: float = 1e-4
     lr_schedule: str = "constant"  # or "cosine": every learning rate decays to 0 at `steps` ...
     lr_decay_from: int = 0  # ... along a half cosine starting at this step
@@ -102,6 +103,8 @@ class TrainConfig:
         if self.pattern_parametrization not in patterns.PATTERN_PARAMETRIZATIONS:
             raise InputError(f"config: pattern_parametrization must be one of "
                              f"{', '.join(patterns.PATTERN_PARAMETRIZATIONS)}, got {self.pattern_parametrization!r}")
+        if not (isinstance(self.pattern_grid, int) and 0 <= self.pattern_grid <= self.pattern_size):
+            raise InputError(f"config: pattern_grid must be an integer in [0, pattern_size], got {self.pattern_grid!r}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise InputError(f"config: lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
         if not (isinstance(self.lr_decay_from, int) and 0 <= self.lr_decay_from < self.steps):
@@ -193,16 +196,20 @@ def load_config(path: str | os.PathLike | None = None, overrides: dict | None = 
 
 
 class PatternParameter(torch.nn.Module):
-    """The learnable pattern, ``sigmoid(logits)`` or its centred form (``patterns``), uniform grey
-    0.5 at the start."""
+    """The learnable ``[3, size, size]`` pattern, ``sigmoid(logits)`` or its centred form
+    (``patterns``), uniform grey 0.5 at the start; with ``grid`` > 0 the logits are a
+    ``grid x grid`` array upsampled bilinearly to ``size`` (``patterns.upsample_logits``)."""
 
-    def __init__(self, size: int, parametrization: str = "sigmoid") -> None:
+    def __init__(self, size: int, parametrization: str = "sigmoid", grid: int = 0) -> None:
         super().__init__()
+        self.size = size
         self.parametrization = parametrization
-        self.logits = torch.nn.Parameter(torch.zeros(3, size, size))
+        cells = grid or size
+        self.logits = torch.nn.Parameter(torch.zeros(3, cells, cells))
 
     def forward(self) -> torch.Tensor:
-        return patterns.pattern_from_logits(self.logits, self.parametrization)
+        logits = patterns.upsample_logits(self.logits, self.size)
+        return patterns.pattern_from_logits(logits, self.parametrization)
 
 
 def _world() -> tuple[int, int]:
@@ -225,8 +232,8 @@ class Trainer:
         self.net = SVBRDFNet(**config.network)
         self.critic = PatchCritic() if config.critic and config.adversarial_weight > 0 else None
         self.learned = config.pattern == "learned"
-        self.pattern_module = (PatternParameter(config.pattern_size, config.pattern_parametrization)
-                               if self.learned else None)
+        self.pattern_module = (PatternParameter(config.pattern_size, config.pattern_parametrization,
+                                                config.pattern_grid) if self.learned else None)
         if config.pattern.startswith("picked:"):
             self.fixed = patterns.read_pattern(config.pattern.split(":", 1)[1], config.pattern_size)
         elif not self.learned:

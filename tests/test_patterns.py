@@ -76,3 +76,30 @@ def test_centred_parametrisation_fixes_each_channel_gain_and_keeps_the_structure
     assert torch.equal(patterns.pattern_from_logits(torch.zeros(3, 4, 4), "centred"), torch.full((3, 4, 4), 0.5))
     with pytest.raises(ValueError, match="parametrization"):
         patterns.pattern_from_logits(logits, "tanh")
+
+
+def test_coarse_logit_grid_upsamples_bilinearly_and_pools_the_gradient():
+    size, grid = 64, 8
+    # a linear ramp of logits over the cell centres is reproduced exactly between the outermost
+    # centres (bilinear interpolation of a linear function), and clamped outside them
+    centres = (torch.arange(grid, dtype=torch.float64) + 0.5) / grid
+    ramp = (2.0 * centres - 1.0).expand(3, grid, grid).clone()
+    fine = patterns.upsample_logits(ramp, size)
+    x = (torch.arange(size, dtype=torch.float64) + 0.5) / size
+    inside = (x >= centres[0]) & (x <= centres[-1])
+    assert fine.shape == (3, size, size)
+    assert torch.allclose(fine[:, :, inside], (2.0 * x[inside] - 1.0).expand(3, size, -1), atol=1e-12)
+    assert torch.allclose(fine[:, :, ~inside].abs(), torch.full_like(fine[:, :, ~inside], 1 - 1 / grid))
+    # one logit per texel is the identity
+    assert patterns.upsample_logits(ramp, grid) is ramp
+    # the learned pattern on a coarse grid: uniform grey at the start, [3, size, size], and each
+    # logit receives the summed gradient of the texels it covers (weights sum to 1 per texel)
+    module = training.PatternParameter(size, "sigmoid", grid)
+    pattern = module()
+    assert module.logits.shape == (3, grid, grid) and pattern.shape == (3, size, size)
+    assert torch.equal(pattern, torch.full((3, size, size), 0.5))
+    pattern.sum().backward()
+    assert torch.allclose(module.logits.grad.sum(), torch.tensor(3 * size * size * 0.25))
+    assert torch.allclose(module.logits.grad, torch.full((3, grid, grid), (size // grid) ** 2 * 0.25))
+    with pytest.raises(training.InputError, match="pattern_grid"):
+        training.load_config(None, {"pattern_size": 32, "pattern_grid": 33})
