@@ -48,7 +48,7 @@
 typedef struct {
     real3 corners[4];
     real3 camera;
-    real s, intensity, delta_a, delta_b, lod_scale, bias_max, lod_scale_diffuse;
+    real s, intensity, delta_a, delta_b, lod_scale, bias_max, lod_scale_diffuse, lod_scale_rough;
 } Scene;
 
 inline Scene load_scene(__global const real *p)
@@ -64,6 +64,7 @@ inline Scene load_scene(__global const real *p)
     sc.lod_scale = p[19];
     sc.bias_max = p[20];
     sc.lod_scale_diffuse = p[21];
+    sc.lod_scale_rough = p[22];
     return sc;
 }
 
@@ -130,11 +131,14 @@ __kernel void ltc_render(__global const real *svbrdf, int batch, int height, int
     /* specular: LTC-transformed quad */
     realv rec[RECORD_STRIDE];
     realv e_spec = quad_cosine_integral_v(qt, &ff);
-    fetch_point_v(qt, fetch_mode, n_levels, texels, scene.lod_scale, scene.bias_max, &rec[0], &rec[1], &rec[2]);
+    /* the specular footprint's scale, linear in the roughness (ltcrender/ltc.py LOD_SCALE_ROUGH) */
+    realv spec_scale = (realv)scene.lod_scale + (scene.lod_scale_rough - scene.lod_scale) * ch[6];
+    fetch_point_v(qt, fetch_mode, n_levels, texels, spec_scale, scene.bias_max, &rec[0], &rec[1], &rec[2]);
     realv spec = scene.intensity * grazing_correction_v(cos_v, scene.delta_a, scene.delta_b) * e_spec;
     /* diffuse: the clamped cosine itself (M = I) */
     realv e_diff = quad_cosine_integral_v(q, &ff);
-    fetch_point_v(q, fetch_mode, n_levels, texels, scene.lod_scale_diffuse, scene.bias_max, &rec[3], &rec[4], &rec[5]);
+    fetch_point_v(q, fetch_mode, n_levels, texels, (realv)scene.lod_scale_diffuse, scene.bias_max, &rec[3], &rec[4],
+                  &rec[5]);
     realv diff = scene.intensity * e_diff;
     for (int c = 0; c < 3; ++c) {
         realv ks = ch[7 + c];

@@ -25,7 +25,7 @@ inline T FN(fetch_weight)(V3 p, V3 np)
 
 /* Where to fetch the filtered pattern for the (transformed) quad q: (u, v, lod) through *fu,
  * *fv, *flod. mode (FETCH_PAPER, FETCH_ORIGINAL or FETCH_PEAK) is the same for every lane. */
-inline void FN(fetch_point)(const V3 *q, int mode, int n_levels, int texels, real lod_scale, real bias_max,
+inline void FN(fetch_point)(const V3 *q, int mode, int n_levels, int texels, T lod_scale, real bias_max,
                             T *fu, T *fv, T *flod)
 {
     V3 e1 = FN(v3_sub)(q[1], q[0]), e2 = FN(v3_sub)(q[3], q[0]);

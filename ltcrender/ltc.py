@@ -36,7 +36,7 @@ RECORD_STRIDE = 12  # kernels/ltc_render.cl
 LANES = {"float": 16, "double": 8}
 # The forward kernel's work-group size (global sizes are padded to a multiple of it).
 RENDER_LOCAL_SIZE = 32
-SCENE_STRIDE = 22
+SCENE_STRIDE = 23
 # Eq. 6's constants: Delta = sigmoid(2 (a cos theta + b)). benchmarks/calibrate_ltc.py finds the
 # objective shallow in (a, b) on its training materials (16 at 128 x 128: best a = 4, b = -1,
 # 1.48 % vs 1.69 % here; 10 at 64 x 64: a = 6, b = -2), while both darken bumpy rough metals of the
@@ -52,6 +52,8 @@ DELTA_A, DELTA_B = 6.0, -0.5
 # 7.38 % with these two; the best grid cell, 1.05 / 0.75, is 7.37 %).
 LOD_SCALE = 1.1
 LOD_SCALE_DIFFUSE = 0.75
+# The specular scale at roughness 1; it varies linearly in the roughness r from LOD_SCALE at r = 0.
+LOD_SCALE_ROUGH = 1.1
 # b_max of Eq. 5, in texture units: a p5 clamped this far uses the coarsest level. With the peak
 # fetch the objective is flat beyond 1 (7.37 % at 2.5, 7.34 % with the bias off).
 BIAS_MAX = 2.5
@@ -74,7 +76,8 @@ class LTCOptions:
     diffuse_gradient: bool = False  # the paper truncates the diffuse term's gradient
     delta_a: float = DELTA_A
     delta_b: float = DELTA_B
-    lod_scale: float = LOD_SCALE  # of the specular fetch
+    lod_scale: float = LOD_SCALE  # of the specular fetch at roughness 0 ...
+    lod_scale_rough: float = LOD_SCALE_ROUGH  # ... and at roughness 1, linear in between
     bias_max: float = BIAS_MAX
     lod_scale_diffuse: float = LOD_SCALE_DIFFUSE
     precision: str = "float"
@@ -84,8 +87,8 @@ class LTCOptions:
             raise ValueError(f"fetch: expected one of {', '.join(FETCHES)}, got {self.fetch!r}")
         if self.precision not in ("float", "double"):
             raise ValueError(f"precision: expected 'float' or 'double', got {self.precision!r}")
-        if not (self.lod_scale > 0 and self.bias_max > 0 and self.lod_scale_diffuse > 0):
-            raise ValueError("lod_scale, lod_scale_diffuse and bias_max: must be positive")
+        if not (self.lod_scale > 0 and self.lod_scale_rough > 0 and self.bias_max > 0 and self.lod_scale_diffuse > 0):
+            raise ValueError("lod_scale, lod_scale_rough, lod_scale_diffuse and bias_max: must be positive")
 
 
 def pyramid_layout(height: int, width: int) -> np.ndarray:
@@ -110,7 +113,7 @@ def pyramid_size(layout: np.ndarray) -> int:
 def scene_params(setup: CaptureSetup, opts: LTCOptions) -> np.ndarray:
     p = np.concatenate([setup.light_corners().reshape(-1), setup.camera_position(),
                         [setup.s, setup.intensity, opts.delta_a, opts.delta_b, opts.lod_scale, opts.bias_max,
-                        opts.lod_scale_diffuse]])
+                        opts.lod_scale_diffuse, opts.lod_scale_rough]])
     assert p.size == SCENE_STRIDE
     return p
 

@@ -122,7 +122,7 @@ def weight_peak(plane_normal: torch.Tensor, plane_offset: torch.Tensor) -> torch
 
 
 def _fetch_point(q: torch.Tensor, mode: int, n_levels: int, texels: int,
-                 opts: LTCOptions, lod_scale: float, eps: float) -> torch.Tensor:
+                 opts: LTCOptions, lod_scale: float | torch.Tensor, eps: float) -> torch.Tensor:
     e1, e2 = q[:, 1] - q[:, 0], q[:, 3] - q[:, 0]
     nrm = torch.cross(e1, e2, dim=-1)
     area = nrm.norm(dim=-1)
@@ -224,7 +224,8 @@ def render_torch(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetu
     diffuse_levels = levels if opts.diffuse_gradient else [lv.detach() for lv in levels]
     ff_s = _clipped_integral(qt, eps)
     e_spec = ff_s[:, 2].clamp_min(0)
-    fs = _fetch_point(qt, mode, len(layout), texels, opts, opts.lod_scale, eps)
+    spec_scale = opts.lod_scale + (opts.lod_scale_rough - opts.lod_scale) * r  # linear in the roughness
+    fs = _fetch_point(qt, mode, len(layout), texels, opts, spec_scale, eps)
     delta = 1 / (1 + torch.exp(-2 * (opts.delta_a * cos_v + opts.delta_b)))
     spec_w = setup.intensity * (delta * e_spec)[:, None] * (ks * e[:, 4:5] + (1 - ks) * e[:, 5:6])
     ff_d = _clipped_integral(q, eps)

@@ -161,6 +161,30 @@ def test_specular_and_diffuse_lod_scales_act_on_their_own_fetch(fetch):
     assert rel_err(dark_render(0.6, 1.1), base) > 1e-3
 
 
+@pytest.mark.parametrize("fetch", ["paper", "peak"])
+def test_specular_lod_scale_is_linear_in_the_roughness(fetch):
+    pattern = make_pattern("texel", 32, 32, seed=4)
+    weights = torch.randn(2, 3, 12, 12, generator=torch.Generator().manual_seed(6))
+    svbrdf = materials("procedural")[:2, :, :12, :12].contiguous()
+    ramp = LTCOptions(fetch=fetch, lod_scale=1.3, lod_scale_rough=0.5, diffuse_gradient=True)
+    image, grad = opencl_and_grad(svbrdf, pattern, CaptureSetup(), ramp, weights)
+    ref_image, ref_grad = oracle_and_grad(svbrdf, pattern, CaptureSetup(), ramp, weights)
+    assert rel_err(image, ref_image) <= FORWARD_TOL and rel_err(grad, ref_grad) <= BACKWARD_TOL
+    # the end points: roughness 0 uses lod_scale only, roughness 1 lod_scale_rough only, and a
+    # roughness between them the scale interpolated linearly
+    no_diffuse = svbrdf.clone()
+    no_diffuse[:, 3:6] = 0
+    for r, same in ((0.0, dict(lod_scale=1.3, lod_scale_rough=0.2)), (1.0, dict(lod_scale=0.5, lod_scale_rough=0.5)),
+                    (0.25, dict(lod_scale=1.1, lod_scale_rough=1.1))):
+        at_r = no_diffuse.clone()
+        at_r[:, 6] = r
+        expected = render(at_r, pattern, options=LTCOptions(fetch=fetch, **same))
+        assert rel_err(render(at_r, pattern, options=ramp), expected) <= FORWARD_TOL
+    at_r[:, 6] = 0.6
+    assert rel_err(render(at_r, pattern, options=ramp),
+                   render(at_r, pattern, options=LTCOptions(fetch=fetch, lod_scale=1.3, lod_scale_rough=1.3))) > 1e-3
+
+
 def test_back_facing_texels_are_black():
     svbrdf = grazing_material()
     setup = CaptureSetup()
@@ -475,6 +499,8 @@ def test_bad_method_and_options_raise():
         LTCOptions(lod_scale=0.0)
     with pytest.raises(ValueError, match="lod_scale_diffuse"):
         LTCOptions(lod_scale_diffuse=-1.0)
+    with pytest.raises(ValueError, match="lod_scale_rough"):
+        LTCOptions(lod_scale_rough=0.0)
 
 
 def test_good_inputs_render_and_keep_inputs():
