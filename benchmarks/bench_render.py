@@ -173,7 +173,8 @@ def accuracy(args, report) -> dict:
            f"(constant; smooth RGB sinusoids; step edge, right half lit; blocky RGB noise, "
            f"16 x 16 blocks). Exact: `method=\"exact\"`, automatic supersampling per material "
            f"(SS = {', '.join(str(m['supersample']) for m in metas)}). Constants: DELTA_A={ltc.DELTA_A}, "
-           f"DELTA_B={ltc.DELTA_B}, LOD_SCALE={ltc.LOD_SCALE}, LOD_SCALE_DIFFUSE={ltc.LOD_SCALE_DIFFUSE}, "
+           f"DELTA_B={ltc.DELTA_B}, LOD_SCALE={ltc.LOD_SCALE}, LOD_SCALE_ROUGH={ltc.LOD_SCALE_ROUGH}, "
+           f"LOD_SCALE_DIFFUSE={ltc.LOD_SCALE_DIFFUSE}, "
            f"BIAS_MAX={ltc.BIAS_MAX}, the same for every fetch. Fetches: peak (the default), the paper's with "
            f"p5 at the exact peak of Eq. 4's weight; paper, p5 where the average direction meets the plane, "
            f"as printed; original, Heitz et al. 2016.")

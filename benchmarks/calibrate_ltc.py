@@ -10,8 +10,10 @@ Stage 2, for each fetch (paper, original, peak), the level-of-detail scales of t
 of the diffuse fetch (``LOD_SCALE``, ``LOD_SCALE_DIFFUSE``): a grid search with the default
 ``(a, b)`` (``ltcrender/ltc.py`` says why it is not stage 1's best) on the full materials
 under the step-edge and smooth patterns, minimising the mean of the two patterns' mean relative
-RMSE; then ``BIAS_MAX`` (Eq. 5's ``b_max``, which does not act on the
-original fetch) at the best scales. The blocky-noise pattern, not used by the fit, is a held-out
+RMSE, one specular scale for every roughness; then, at the best diffuse scale, a grid over the
+specular scale at roughness 0 and at roughness 1 (``LOD_SCALE``, ``LOD_SCALE_ROUGH``, linear in
+between); then ``BIAS_MAX`` (Eq. 5's ``b_max``, which does not act on the original fetch) at the
+best scales. The blocky-noise pattern, not used by the fit, is a held-out
 check of the defaults against the best values.
 
 The materials are training-range procedural materials (``procedural.train_seed(i)``), not the
@@ -48,8 +50,9 @@ from benchmarks_md import write_section  # noqa: E402
 SECTION = "calibrate"
 DELTA_A_GRID = (0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 32.0)
 DELTA_B_GRID = (-4.0, -3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0)
-LOD_SCALE_GRID = (0.5, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15, 1.2, 1.3, 1.5)
+LOD_SCALE_GRID = (0.5, 0.6, 0.7, 0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15, 1.2, 1.3, 1.4, 1.5, 1.6, 1.8, 2.0)
 # Finer: the diffuse fetch lands between the two coarsest levels, where the error is steep.
+LOD_SCALE_ROUGH_GRID = (0.4, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 1.0, 1.1, 1.2)
 LOD_SCALE_DIFFUSE_GRID = (0.5, 0.6, 0.65, 0.675, 0.7, 0.725, 0.75, 0.775, 0.8, 0.825, 0.85, 0.9, 1.0, 1.2)
 BIAS_MAX_GRID = (0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.5, 5.0, 20.0, 1e6)
 
@@ -118,7 +121,8 @@ def main(argv: list[str] | None = None) -> int:
     spec_only = maps.clone()
     spec_only[:, 3:6] = 0
     defaults = {"delta_a": ltc.DELTA_A, "delta_b": ltc.DELTA_B, "lod_scale": ltc.LOD_SCALE,
-                "lod_scale_diffuse": ltc.LOD_SCALE_DIFFUSE, "bias_max": ltc.BIAS_MAX}
+                "lod_scale_rough": ltc.LOD_SCALE_ROUGH, "lod_scale_diffuse": ltc.LOD_SCALE_DIFFUSE,
+                "bias_max": ltc.BIAS_MAX}
     report("## LTC constants fitted to the exact renderer (`benchmarks/calibrate_ltc.py`)")
     report("")
     for line in machine_lines(["benchmarks/calibrate_ltc.py"] + argv):
@@ -167,9 +171,10 @@ def main(argv: list[str] | None = None) -> int:
     def objective(opts, names=("step", "smooth")) -> dict:
         return {n: mean_error(maps, patterns[n], exact[n], opts) for n in names}
 
-    def options(fetch: str, spec: float, diffuse: float, bias_max: float):
+    def options(fetch: str, spec: float, diffuse: float, bias_max: float, rough: float | None = None):
         return ltc.LTCOptions(fetch=fetch, delta_a=base.delta_a, delta_b=base.delta_b, lod_scale=spec,
-                              lod_scale_diffuse=diffuse, bias_max=bias_max)
+                              lod_scale_rough=spec if rough is None else rough, lod_scale_diffuse=diffuse,
+                              bias_max=bias_max)
 
     marks = {}
     if defaults["lod_scale"] in LOD_SCALE_GRID and defaults["lod_scale_diffuse"] in LOD_SCALE_DIFFUSE_GRID:
@@ -181,11 +186,17 @@ def main(argv: list[str] | None = None) -> int:
         err2 = np.array([[(c["step"] + c["smooth"]) / 2 for c in row] for row in per])
         i2, j2 = np.unravel_index(np.argmin(err2), err2.shape)
         spec, diffuse = LOD_SCALE_GRID[i2], LOD_SCALE_DIFFUSE_GRID[j2]
+        per_r = [[objective(options(fetch, s, diffuse, base.bias_max, q)) for q in LOD_SCALE_ROUGH_GRID]
+                 for s in LOD_SCALE_GRID]
+        err_r = np.array([[(c["step"] + c["smooth"]) / 2 for c in row] for row in per_r])
+        ir, jr = np.unravel_index(np.argmin(err_r), err_r.shape)
+        glossy, rough = LOD_SCALE_GRID[ir], LOD_SCALE_ROUGH_GRID[jr]
         bias_errors = []
         if fetch != "original":
-            bias_errors = [np.mean(list(objective(options(fetch, spec, diffuse, bm)).values())) for bm in BIAS_MAX_GRID]
+            bias_errors = [np.mean(list(objective(options(fetch, glossy, diffuse, bm, rough)).values()))
+                           for bm in BIAS_MAX_GRID]
         bm = BIAS_MAX_GRID[int(np.argmin(bias_errors))] if bias_errors else base.bias_max
-        best[fetch] = options(fetch, spec, diffuse, bm)
+        best[fetch] = options(fetch, glossy, diffuse, bm, rough)
         report(f"### Stage 2 ({fetch} fetch): LOD_SCALE (specular) and LOD_SCALE_DIFFUSE, the default "
                f"a = {base.delta_a:g}, b = {base.delta_b:g}, BIAS_MAX = {base.bias_max:g}, full materials")
         report("")
@@ -198,6 +209,20 @@ def main(argv: list[str] | None = None) -> int:
         report(f"Best: LOD_SCALE = {spec:g}, LOD_SCALE_DIFFUSE = {diffuse:g}: {100 * err2[i2, j2]:.2f} % "
                f"(step {100 * c['step']:.2f} %, smooth {100 * c['smooth']:.2f} %). {flatness(err2)} "
                f"One scale for both: {one_scale_text(err2)}.")
+        report("")
+        report(f"At LOD_SCALE_DIFFUSE = {diffuse:g}, the specular scale at roughness 0 (LOD_SCALE, rows) and at "
+               "roughness 1 (LOD_SCALE_ROUGH, columns), linear in between; same objective (%):")
+        report("")
+        rough_marks = {}
+        if defaults["lod_scale"] in LOD_SCALE_GRID and defaults["lod_scale_rough"] in LOD_SCALE_ROUGH_GRID:
+            rough_marks[LOD_SCALE_GRID.index(defaults["lod_scale"]),
+                        LOD_SCALE_ROUGH_GRID.index(defaults["lod_scale_rough"])] = " (d)"
+        grid_table(report, LOD_SCALE_GRID, LOD_SCALE_ROUGH_GRID, err_r, "r = 0", "r = 1", rough_marks)
+        report("")
+        c = per_r[ir][jr]
+        report(f"Best: LOD_SCALE = {glossy:g}, LOD_SCALE_ROUGH = {rough:g}: {100 * err_r[ir, jr]:.2f} % "
+               f"(step {100 * c['step']:.2f} %, smooth {100 * c['smooth']:.2f} %), against "
+               f"{100 * err2[i2, j2]:.2f} % with one specular scale.")
         if bias_errors:
             report("")
             report("BIAS_MAX at those scales: " + ", ".join(f"{b:g}: {100 * e:.2f}" for b, e in
@@ -212,8 +237,9 @@ def main(argv: list[str] | None = None) -> int:
     report("|---|---|---|---|---|")
     rows = [(f"current defaults ({ltc.LTCOptions().fetch} fetch)", ltc.LTCOptions())]
     for fetch, opts in best.items():
-        rows.append((f"{fetch} fetch, its best: LOD_SCALE {opts.lod_scale:g}, LOD_SCALE_DIFFUSE "
-                     f"{opts.lod_scale_diffuse:g}, BIAS_MAX {opts.bias_max:g}", opts))
+        rows.append((f"{fetch} fetch, its best: LOD_SCALE {opts.lod_scale:g}, LOD_SCALE_ROUGH "
+                     f"{opts.lod_scale_rough:g}, LOD_SCALE_DIFFUSE {opts.lod_scale_diffuse:g}, "
+                     f"BIAS_MAX {opts.bias_max:g}", opts))
     for label, opts in rows:
         e = objective(opts, ("step", "smooth", "noise"))
         c = mean_error(spec_only, patterns["constant"], exact_spec, opts)
@@ -222,8 +248,9 @@ def main(argv: list[str] | None = None) -> int:
     report("")
     chosen = best[ltc.LTCOptions().fetch]
     report(f"**Best values: DELTA_A = {best_a:g}, DELTA_B = {best_b:g} (stage 1); with the default (a, b), "
-           f"for the {chosen.fetch} fetch LOD_SCALE = {chosen.lod_scale:g}, LOD_SCALE_DIFFUSE = "
-           f"{chosen.lod_scale_diffuse:g}, BIAS_MAX = {chosen.bias_max:g}** "
+           f"for the {chosen.fetch} fetch LOD_SCALE = {chosen.lod_scale:g}, LOD_SCALE_ROUGH = "
+           f"{chosen.lod_scale_rough:g}, LOD_SCALE_DIFFUSE = {chosen.lod_scale_diffuse:g}, "
+           f"BIAS_MAX = {chosen.bias_max:g}** "
            "(not applied to `ltcrender/ltc.py` by this script).")
     report("")
     report(load_line("at the end"))

@@ -43,19 +43,21 @@ SCENE_STRIDE = 23
 # test set (bench_render, constant pattern: worst material 9.1 % here, 19.3 % and 25.9 % there):
 # b = -0.5 is kept.
 DELTA_A, DELTA_B = 6.0, -0.5
-# Level of detail = log2(LOD_SCALE * d * max(Hp, Wp)), d the light plane's distance over the
-# light's size in LTC space (the lobe's footprint on the plane), for the specular fetch; the
-# diffuse fetch (the clamped cosine about the normal, M = I) has its own scale: its footprint
-# covers most of the screen and lands between the two coarsest levels, where one scale for both
-# lobes costs 1.3 points (benchmarks/calibrate_ltc.py, stage 2, peak fetch, mean of the step and
-# smooth patterns on its 16 training materials at 128 x 128: 8.65 % with one scale at 0.8,
-# 7.38 % with these two; the best grid cell, 1.05 / 0.75, is 7.37 %).
-LOD_SCALE = 1.1
+# Level of detail = log2(k * d * max(Hp, Wp)), d the light plane's distance over the light's size
+# in LTC space (the lobe's footprint on the plane). The specular fetch's k varies linearly in the
+# roughness r, from LOD_SCALE at r = 0 to LOD_SCALE_ROUGH at r = 1: a glossy lobe's transformed quad
+# is stretched, and the isotropic filter wants a wider footprint than its d suggests, while a rough
+# lobe is nearly the clamped cosine itself. The diffuse fetch (the clamped cosine about the normal,
+# M = I) has its own scale: its footprint covers most of the screen and lands between the two
+# coarsest levels. benchmarks/calibrate_ltc.py, stage 2, peak fetch, mean of the step and smooth
+# patterns on its 16 training materials at 64 x 64: 8.85 % with one scale for all (0.8), 7.63 % with
+# 1.1 for the specular and 0.75 for the diffuse fetch, 5.25 % with the specular scale 1.5 at r = 0
+# and 0.6 at r = 1 (step 6.65 %, smooth 3.86 %; session 5).
+LOD_SCALE = 1.5
+LOD_SCALE_ROUGH = 0.6
 LOD_SCALE_DIFFUSE = 0.75
-# The specular scale at roughness 1; it varies linearly in the roughness r from LOD_SCALE at r = 0.
-LOD_SCALE_ROUGH = 1.1
 # b_max of Eq. 5, in texture units: a p5 clamped this far uses the coarsest level. With the peak
-# fetch the objective is flat beyond 1 (7.37 % at 2.5, 7.34 % with the bias off).
+# fetch the objective is flat beyond 1 (5.25 % at 2.5, 5.21 % with the bias off, same run).
 BIAS_MAX = 2.5
 # The fetch backward uses one private pyramid buffer per part (see fetch_backward_parts);
 # at most this many bytes for all of them.
