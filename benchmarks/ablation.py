@@ -12,6 +12,7 @@ Writes ``OUT/ablation.csv``, ``OUT/ablation.png`` (each pattern, one material's 
 predicted maps under it) and the ``<!-- ablation -->`` section of BENCHMARKS.md.
 
     python benchmarks/ablation.py [--config configs/ablation.toml] [--out runs/ablation] [--parallel 2]
+    python benchmarks/ablation.py --score runs/ablation_experiments/learned_grid32   # one run's scores
 """
 
 from __future__ import annotations
@@ -154,9 +155,18 @@ def main() -> None:
     p.add_argument("--figure-index", type=int, default=0, help="held-out material shown in the figure")
     p.add_argument("--cache", type=Path, default=Path("/tmp/bench_cache"))
     p.add_argument("--evaluate-only", action="store_true", help="score the runs as they are")
+    p.add_argument("--score", type=Path, metavar="RUN",
+                   help="only print the scores of one finished run folder (an experiment beside the table)")
     args = p.parse_args()
     args.out = args.out.resolve()
     config = load_config(args.config)
+    if args.score:
+        seeds = procedural.test_seeds(args.count)
+        maps = procedural.generate_batch(seeds, config.size)
+        row = evaluate_run(args.score.name, args.score, maps, seeds, args.cache)
+        print(", ".join(f"{k} {v:.5f}" if isinstance(v, float) else f"{k} {v}"
+                        for k, v in row.items() if not k.startswith("_")))
+        return
     train_seconds = 0.0 if args.evaluate_only else train_all(args, config.steps, config.pattern_size)
     seeds = procedural.test_seeds(args.count)
     maps = procedural.generate_batch(seeds, config.size)
