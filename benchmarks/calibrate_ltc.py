@@ -78,6 +78,13 @@ def one_scale_text(values: np.ndarray) -> str:
     return f"{100 * e:.2f} % at {s:g}"
 
 
+def default_mark(rows, cols, row_value: float, col_value: float) -> dict:
+    """``{(i, j): " (d)"}`` for the grid cell of the current defaults, ``{}`` when it is off the grid."""
+    if row_value in rows and col_value in cols:
+        return {(rows.index(row_value), cols.index(col_value)): " (d)"}
+    return {}
+
+
 def grid_table(report, rows, cols, values: np.ndarray, row_name: str, col_name: str, marks: dict) -> None:
     """A markdown table of ``values`` (fractions, printed in %), best cell in bold, marked cells starred."""
     best = np.unravel_index(np.argmin(values), values.shape)
@@ -151,9 +158,7 @@ def main(argv: list[str] | None = None) -> int:
                       for b in DELTA_B_GRID] for a in DELTA_A_GRID])
     ia, ib = np.unravel_index(np.argmin(err1), err1.shape)
     best_a, best_b = DELTA_A_GRID[ia], DELTA_B_GRID[ib]
-    marks = {}
-    if defaults["delta_a"] in DELTA_A_GRID and defaults["delta_b"] in DELTA_B_GRID:
-        marks[DELTA_A_GRID.index(defaults["delta_a"]), DELTA_B_GRID.index(defaults["delta_b"])] = " (d)"
+    marks = default_mark(DELTA_A_GRID, DELTA_B_GRID, defaults["delta_a"], defaults["delta_b"])
     report("### Stage 1: Eq. 6's (a, b), constant pattern, specular-only materials (relative RMSE, %)")
     report("")
     report("Delta(theta) = sigmoid(2 (a cos theta_v + b)); (d) marks the current default, bold the best.")
@@ -176,10 +181,9 @@ def main(argv: list[str] | None = None) -> int:
                               lod_scale_rough=spec if rough is None else rough, lod_scale_diffuse=diffuse,
                               bias_max=bias_max)
 
-    marks = {}
-    if defaults["lod_scale"] in LOD_SCALE_GRID and defaults["lod_scale_diffuse"] in LOD_SCALE_DIFFUSE_GRID:
-        marks[LOD_SCALE_GRID.index(defaults["lod_scale"]),
-              LOD_SCALE_DIFFUSE_GRID.index(defaults["lod_scale_diffuse"])] = " (d)"
+    # one specular scale for every roughness: the default is on this grid only if it is one too
+    marks = (default_mark(LOD_SCALE_GRID, LOD_SCALE_DIFFUSE_GRID, defaults["lod_scale"], defaults["lod_scale_diffuse"])
+             if defaults["lod_scale"] == defaults["lod_scale_rough"] else {})
     best = {}
     for fetch in ltc.FETCHES:
         per = [[objective(options(fetch, s, d, base.bias_max)) for d in LOD_SCALE_DIFFUSE_GRID] for s in LOD_SCALE_GRID]
@@ -213,10 +217,9 @@ def main(argv: list[str] | None = None) -> int:
         report(f"At LOD_SCALE_DIFFUSE = {diffuse:g}, the specular scale at roughness 0 (LOD_SCALE, rows) and at "
                "roughness 1 (LOD_SCALE_ROUGH, columns), linear in between; same objective (%):")
         report("")
-        rough_marks = {}
-        if defaults["lod_scale"] in LOD_SCALE_GRID and defaults["lod_scale_rough"] in LOD_SCALE_ROUGH_GRID:
-            rough_marks[LOD_SCALE_GRID.index(defaults["lod_scale"]),
-                        LOD_SCALE_ROUGH_GRID.index(defaults["lod_scale_rough"])] = " (d)"
+        rough_marks = (default_mark(LOD_SCALE_GRID, LOD_SCALE_ROUGH_GRID, defaults["lod_scale"],
+                                    defaults["lod_scale_rough"])
+                       if defaults["lod_scale_diffuse"] == diffuse else {})
         grid_table(report, LOD_SCALE_GRID, LOD_SCALE_ROUGH_GRID, err_r, "r = 0", "r = 1", rough_marks)
         report("")
         c = per_r[ir][jr]
