@@ -30,6 +30,11 @@ GP_WEIGHT = 10.0
 # The paper's section 4.1 weights of Eq. 7.
 PIXEL_WEIGHT = 1.0
 ADVERSARIAL_WEIGHT = 1e-3
+# normal_loss="l2": the normal term becomes NORMAL_L2_WEIGHT * mean(encoded error^2). With the L1
+# term the joint fit of 8 materials kept predicting flat normals for 400 steps while the other maps
+# fell; with this term it left that plateau within 300 steps (README, the pattern ablation).
+NORMAL_LOSSES = ("l1", "l2")
+NORMAL_L2_WEIGHT = 10.0
 
 
 def map_l1(pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -108,12 +113,20 @@ def generator_loss(
     target: torch.Tensor,
     pixel_weight: float = PIXEL_WEIGHT,
     adversarial_weight: float = ADVERSARIAL_WEIGHT,
+    normal_loss: str = "l1",
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Eq. 7: ``pixel_weight * L_pix + adversarial_weight * L_cadv``, and the terms as floats.
 
-    ``critic=None`` or ``adversarial_weight=0`` gives the pixel loss alone.
+    ``critic=None`` or ``adversarial_weight=0`` gives the pixel loss alone. ``normal_loss="l2"``
+    replaces the normal map's L1 term by ``NORMAL_L2_WEIGHT`` times its mean squared error.
     """
+    if normal_loss not in NORMAL_LOSSES:
+        raise ValueError(f"normal_loss: expected one of {', '.join(NORMAL_LOSSES)}, got {normal_loss!r}")
     terms = map_l1(pred, target)
+    if normal_loss == "l2":
+        normal = MAP_SLICES["normal"]
+        diff = encode_svbrdf(pred)[..., normal, :, :] - encode_svbrdf(target)[..., normal, :, :]
+        terms["normal"] = NORMAL_L2_WEIGHT * (diff ** 2).mean()
     pix = sum(terms.values()) / len(terms)
     total = pixel_weight * pix
     logs = {f"l1_{k}": v.item() for k, v in terms.items()}

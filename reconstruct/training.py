@@ -71,6 +71,7 @@ class TrainConfig:
     lr_decay_from: int = 0  # ... along a half cosine starting at this step
     pixel_weight: float = losses.PIXEL_WEIGHT
     adversarial_weight: float = losses.ADVERSARIAL_WEIGHT
+    normal_loss: str = "l1"  # or "l2" (losses.NORMAL_L2_WEIGHT * squared error of the normal map)
     critic: bool = True
     noise: float = 0.01  # sensor noise, relative standard deviation of the input image
     perturb: bool = False  # capture-perturbation augmentation (paper Fig. 5)
@@ -105,6 +106,9 @@ class TrainConfig:
                              f"{', '.join(patterns.PATTERN_PARAMETRIZATIONS)}, got {self.pattern_parametrization!r}")
         if not (isinstance(self.pattern_grid, int) and 0 <= self.pattern_grid <= self.pattern_size):
             raise InputError(f"config: pattern_grid must be an integer in [0, pattern_size], got {self.pattern_grid!r}")
+        if self.normal_loss not in losses.NORMAL_LOSSES:
+            raise InputError(f"config: normal_loss must be one of {', '.join(losses.NORMAL_LOSSES)}, "
+                             f"got {self.normal_loss!r}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise InputError(f"config: lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
         if not (isinstance(self.lr_decay_from, int) and 0 <= self.lr_decay_from < self.steps):
@@ -333,7 +337,8 @@ class Trainer:
             for p in self.critic.parameters():
                 p.requires_grad_(False)
         total, terms = losses.generator_loss(self.critic_ddp, image, pred, maps, c.pixel_weight,
-                                             c.adversarial_weight if self.critic is not None else 0.0)
+                                             c.adversarial_weight if self.critic is not None else 0.0,
+                                             c.normal_loss)
         self.opt_net.zero_grad(set_to_none=True)
         if self.opt_pattern:
             self.opt_pattern.zero_grad(set_to_none=True)

@@ -129,3 +129,20 @@ def test_generator_losses():
     assert raw.grad is not None and raw.grad.abs().sum() > 0
     only_pix, logs = generator_loss(None, img, pred, target)
     assert "adversarial" not in logs and torch.isclose(only_pix, pixel_loss(pred, target))
+
+
+def test_l2_normal_term_is_the_weighted_squared_error_of_the_encoded_normals():
+    from reconstruct.losses import NORMAL_L2_WEIGHT, generator_loss
+
+    target = random_svbrdf(2, 8, 8, 1)
+    pred = random_svbrdf(2, 8, 8, 2)
+    _, l1 = generator_loss(None, torch.zeros(2, 3, 8, 8), pred, target)
+    total, l2 = generator_loss(None, torch.zeros(2, 3, 8, 8), pred, target, normal_loss="l2")
+    err = encode_svbrdf(pred)[:, 0:3] - encode_svbrdf(target)[:, 0:3]
+    assert math.isclose(l2["l1_normal"], NORMAL_L2_WEIGHT * (err ** 2).mean().item(), rel_tol=1e-5)
+    for name in ("diffuse", "roughness", "specular"):
+        assert l2[f"l1_{name}"] == l1[f"l1_{name}"]
+    assert math.isclose(total.item(), (l2["l1_normal"] + l2["l1_diffuse"] + l2["l1_roughness"]
+                                       + l2["l1_specular"]) / 4, rel_tol=1e-5)
+    with pytest.raises(ValueError, match="normal_loss"):
+        generator_loss(None, torch.zeros(2, 3, 8, 8), pred, target, normal_loss="huber")
