@@ -160,16 +160,14 @@ def main() -> None:
     args = p.parse_args()
     args.out = args.out.resolve()
     config = load_config(args.config)
+    seeds = procedural.test_seeds(args.count)
+    maps = procedural.generate_batch(seeds, config.size)
     if args.score:
-        seeds = procedural.test_seeds(args.count)
-        maps = procedural.generate_batch(seeds, config.size)
         row = evaluate_run(args.score.name, args.score, maps, seeds, args.cache)
         print(", ".join(f"{k} {v:.5f}" if isinstance(v, float) else f"{k} {v}"
                         for k, v in row.items() if not k.startswith("_")))
         return
     train_seconds = 0.0 if args.evaluate_only else train_all(args, config.steps, config.pattern_size)
-    seeds = procedural.test_seeds(args.count)
-    maps = procedural.generate_batch(seeds, config.size)
     start = time.perf_counter()
     rows = [evaluate_run(n, args.out / n, maps, seeds, args.cache) for n in patterns.ABLATION_PATTERNS]
     eval_seconds = time.perf_counter() - start

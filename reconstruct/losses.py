@@ -37,12 +37,24 @@ NORMAL_LOSSES = ("l1", "l2")
 NORMAL_L2_WEIGHT = 10.0
 
 
-def map_l1(pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:
-    """Mean absolute error of each encoded map: ``{"normal", "diffuse", "roughness", "specular"}``."""
+def map_terms(pred: torch.Tensor, target: torch.Tensor, normal_loss: str = "l1") -> dict[str, torch.Tensor]:
+    """Per-map error of the encoded maps, ``{"normal", "diffuse", "roughness", "specular"}``: the mean
+    absolute error, except the normal map's ``NORMAL_L2_WEIGHT * mean squared error`` with
+    ``normal_loss="l2"``. The maps are encoded once for all four."""
     if pred.shape != target.shape:
         raise ValueError(f"pred {tuple(pred.shape)} and target {tuple(target.shape)} differ in shape")
-    diff = (encode_svbrdf(pred) - encode_svbrdf(target)).abs()
-    return {name: diff[..., sl, :, :].mean() for name, sl in MAP_SLICES.items()}
+    if normal_loss not in NORMAL_LOSSES:
+        raise ValueError(f"normal_loss: expected one of {', '.join(NORMAL_LOSSES)}, got {normal_loss!r}")
+    diff = encode_svbrdf(pred) - encode_svbrdf(target)
+    terms = {name: diff[..., sl, :, :].abs().mean() for name, sl in MAP_SLICES.items()}
+    if normal_loss == "l2":
+        terms["normal"] = NORMAL_L2_WEIGHT * (diff[..., MAP_SLICES["normal"], :, :] ** 2).mean()
+    return terms
+
+
+def map_l1(pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Mean absolute error of each encoded map: ``{"normal", "diffuse", "roughness", "specular"}``."""
+    return map_terms(pred, target)
 
 
 def pixel_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -120,13 +132,7 @@ def generator_loss(
     ``critic=None`` or ``adversarial_weight=0`` gives the pixel loss alone. ``normal_loss="l2"``
     replaces the normal map's L1 term by ``NORMAL_L2_WEIGHT`` times its mean squared error.
     """
-    if normal_loss not in NORMAL_LOSSES:
-        raise ValueError(f"normal_loss: expected one of {', '.join(NORMAL_LOSSES)}, got {normal_loss!r}")
-    terms = map_l1(pred, target)
-    if normal_loss == "l2":
-        normal = MAP_SLICES["normal"]
-        diff = encode_svbrdf(pred)[..., normal, :, :] - encode_svbrdf(target)[..., normal, :, :]
-        terms["normal"] = NORMAL_L2_WEIGHT * (diff ** 2).mean()
+    terms = map_terms(pred, target, normal_loss)
     pix = sum(terms.values()) / len(terms)
     total = pixel_weight * pix
     logs = {f"l1_{k}": v.item() for k, v in terms.items()}
