@@ -44,6 +44,7 @@ from ltcrender.tables import LTCTable  # noqa: E402
 DEFAULT_BENCHMARKS = REPO / "BENCHMARKS.md"
 SECTION = "ltc-fit"
 TARGET_SECONDS = 8.0
+REFERENCE_ERROR_POWER = 3  # fitLTC minimises integral |f cos - norm D|^3
 FRESNEL_OBJECTIVE_F0 = 0.04  # the Schlick F0 of the accuracy test
 # Quoted from the issue for context (not measured here): Heitz et al.'s fitLTC, 64 x 64 table,
 # 32 x 32 samples, on their test lights; their single-threaded C++ fitter on this machine.
@@ -129,16 +130,23 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fit {args.size}x{args.size}, tilted, samples {samples}: " + ", ".join(f"{t:.2f}" for t in times)
               + " s", flush=True)
     s = args.reference_samples
-    times, result, table = timed_fit(fitting.FitOptions(size=args.size, samples=s, parametrization="reference"),
-                                     args.repeat)
-    fits.append((f"reference (3 params, fitLTC), {s} x {s}", s, "reference", times, result, table))
+    # fitLTC's own objective is the cube of the lobe difference (REFERENCE_ERROR_POWER).
+    times, result, table = timed_fit(fitting.FitOptions(size=args.size, samples=s, parametrization="reference",
+                                                        error_power=REFERENCE_ERROR_POWER), args.repeat)
+    fits.append((f"reference (3 params, cubic objective: fitLTC), {s} x {s}", s, "reference", times, result,
+                 table))
+    times, result, table = timed_fit(fitting.FitOptions(size=args.size, samples=s,
+                                                        error_power=REFERENCE_ERROR_POWER), args.repeat)
+    fits.append((f"tilted (4 params), cubic objective (`--error-power 3`), {s} x {s}", s, "tilted", times,
+                 result, table))
     print(f"fit {args.size}x{args.size}, reference, samples {s}: " + ", ".join(f"{t:.2f}" for t in times) + " s",
           flush=True)
     # The single-matrix split (CONVENTIONS section 5) shares one shape between the F = 1 lobe and the
     # Schlick-weighted one: fitting to both (`ltc-fit --fresnel-f0 0.04`) moves along that trade-off.
-    for parametrization, label in (("tilted", "tilted (4 params)"), ("reference", "reference (3 params)")):
+    for parametrization, label, power in (("tilted", "tilted (4 params)", 1),
+                                          ("reference", "reference (3 params, cubic)", REFERENCE_ERROR_POWER)):
         opts = fitting.FitOptions(size=args.size, samples=s, parametrization=parametrization,
-                                  fresnel_f0=FRESNEL_OBJECTIVE_F0)
+                                  fresnel_f0=FRESNEL_OBJECTIVE_F0, error_power=power)
         times, result, table = timed_fit(opts, args.repeat)
         fits.append((f"{label}, {s} x {s}, F = 1 and Schlick F0 = {FRESNEL_OBJECTIVE_F0:g} in the objective "
                      f"(`--fresnel-f0 {FRESNEL_OBJECTIVE_F0:g}`)", s, parametrization, times, result, table))
@@ -187,7 +195,9 @@ def main(argv: list[str] | None = None) -> int:
         "| table | F = 1 RMS | F = 1 median | Schlick F0 = 0.04 RMS | Schlick median |",
         "|---|---|---|---|---|",
         *rows_acc, "",
-        "Notes: the lobe L1 error is the fit's own MIS estimate (`lobe_l1_error`) of "
+        "Notes: rows that name no objective use the default, the L1 distance `integral |f cos - norm D_ltc|` "
+        "(`--error-power 1`); fitLTC's is its cube. The lobe L1 error is the fit's own MIS estimate "
+        "(`lobe_l1_error`) of "
         "`integral |f cos - norm D_ltc| / norm` over the sphere, averaged over the cells. The quoted fitLTC "
         "figures are for Heitz et al.'s test lights, not these, so only the rows measured here compare "
         "directly. Timings are wall-clock on a shared 2-core machine (see the load average above).",

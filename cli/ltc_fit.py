@@ -29,7 +29,9 @@ def build_parser() -> Parser:
                    help="also measure the table on N random quad lights against brute force")
     p.add_argument("--parametrization", choices=("tilted", "reference"), default="tilted",
                    help="tilted: 4 free LTC parameters; reference: tilt fixed as in Heitz et al.'s fitLTC")
-    p.add_argument("--error-power", type=int, choices=(1, 2, 3), default=3, help="exponent of the fit objective")
+    p.add_argument("--error-power", type=int, choices=(1, 2, 3), default=1,
+                   help="exponent p of the fit objective integral |f cos - norm D|^p (default 1; "
+                        "Heitz et al.'s fitLTC uses 3)")
     p.add_argument("--fresnel-f0", type=float, default=0.0,
                    help="also fit the lobe weighted by Schlick's F with this F0 (default 0: off)")
     p.add_argument("--precision", choices=("float", "double"), default="float")

@@ -2,10 +2,17 @@
 
 The loop follows the reference fitter of Heitz et al. 2016 (``fitLTC``): cells are visited
 from rough to smooth, each started from its rougher neighbour, and fitted by Nelder-Mead on
-the MIS estimate of ``integral |f cos - norm D_ltc|^3``. Two differences: the LTC has four
+the MIS estimate of ``integral |f cos - norm D_ltc|^p``. Three differences: the LTC has four
 free parameters (the lobe's tilt ``phi`` is fitted instead of fixed to the average
-direction), and all view angles of one roughness row are fitted at once, the error integrals
-of every candidate evaluated together in OpenCL (``kernels/ltc_fit.cl``).
+direction); the default objective is the L1 distance (``p = 1``) rather than the reference's
+cube (``p = 3``); and all view angles of one roughness row are fitted at once, the error
+integrals of every candidate evaluated together in OpenCL (``kernels/ltc_fit.cl``).
+
+Why L1: a table is used for integrals over polygons, and for any polygon ``P``
+``|integral_P f cos - norm integral_P D_ltc| <= integral |f cos - norm D_ltc|``, so the L1 distance
+bounds the error of every light at once; the cube weights the lobe's peak and lets its tails go.
+On the 400 quad lights of ``benchmarks/bench_ltc_fit.py`` it lowers the F = 1 error from 1.67 %
+RMS / 2.12 % median (``p = 3``) to 1.19 % / 1.84 % (``p = 2``: 1.50 % / 2.03 %).
 """
 
 from __future__ import annotations
@@ -40,7 +47,7 @@ class FitOptions:
     samples: int = 32  # per axis, for the fit's error integral (the reference's 32 x 32)
     masking: str = "height-correlated"
     precision: str = "float"
-    error_power: int = 3
+    error_power: int = 1  # p of the objective integral |f cos - norm D_ltc|^p (module docstring)
     # "tilted": 4 free parameters (the lobe's tilt phi is fitted); "reference": phi fixed to the
     # lobe's average direction as in Heitz et al.'s fitLTC (3 free parameters), for comparison.
     parametrization: str = "tilted"

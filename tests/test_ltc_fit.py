@@ -6,12 +6,14 @@
 * A 16 x 16 fit (about 2 s): finite matrices of the documented form, m_inv[1, 1] = 1, isotropic
   cells at normal view, norm in (0, 1], fresnel in [0, norm]; the quad-light test of
   ltcrender.validation (brute-force integrals of the BRDF over random quads vs
-  norm E(M^-1 P)) on 60 lights: measured F = 1 relative RMS 3.1 %, median 3.0 %; Schlick
-  F0 = 0.04 RMS 12.8 %, median 5.3 %; bounds 4 %, 4 %, 16 %, 7 %.
+  norm E(M^-1 P)) on 60 lights: measured F = 1 relative RMS 1.9 %, median 2.5 %; Schlick
+  F0 = 0.04 RMS 11.3 %, median 6.0 %; bounds 3 %, 3.5 %, 16 %, 7 %. The same fit with the
+  reference's cubic objective: F = 1 RMS 3.1 %, so the default L1 objective must beat it.
 * The per-cell ``lobe_error`` against a quadrature of |f cos - norm D_ltc| over the sphere.
 * ``parametrization="reference"`` keeps the tilt at the lobe's average direction.
 * The shipped table: 64 x 64, fitted by ``ltc-fit``, and on 200 lights: measured F = 1 RMS
-  1.8 %, median 2.3 %; Schlick RMS 8.7 %, median 5.5 %; bounds 2.5 %, 3.5 %, 10 %, 7 %.
+  1.35 %, median 2.1 %; Schlick RMS 8.2 %, median 6.0 %; bounds 1.46 % (the issue's figure for
+  Heitz et al.'s fitLTC), 3 %, 10 %, 7 %.
 """
 
 from __future__ import annotations
@@ -131,8 +133,20 @@ def test_fit16_quad_light_accuracy(fit16):
     cases = validation.random_quad_cases(60, seed=0)
     f1 = validation.accuracy(table, cases, references(cases, None))
     schlick = validation.accuracy(table, cases, references(cases, 0.04), 0.04)
-    assert f1.relative_rms < 0.04 and f1.median_relative < 0.04, f1
+    assert f1.relative_rms < 0.03 and f1.median_relative < 0.035, f1
     assert schlick.relative_rms < 0.16 and schlick.median_relative < 0.07, schlick
+
+
+def test_fit16_l1_objective_beats_the_cubic_one(fit16):
+    """The L1 distance bounds every polygon integral's error; the reference's cube does not."""
+    _, table = fit16
+    cubic = fitting.fit(fitting.FitOptions(size=16, error_power=3))
+    cubic_table = LTCTable(cubic.m_inv, cubic.norm, cubic.fresnel, cubic.lobe_error, "height-correlated")
+    cases = validation.random_quad_cases(60, seed=0)
+    ref = references(cases, None)
+    l1, cube = validation.accuracy(table, cases, ref), validation.accuracy(cubic_table, cases, ref)
+    assert l1.relative_rms < 0.8 * cube.relative_rms, (l1, cube)
+    assert fit16[0].lobe_error.mean() < cubic.lobe_error.mean()
 
 
 def test_fit16_beats_a_cosine_lobe(fit16):
@@ -222,5 +236,5 @@ def test_shipped_table_quad_light_accuracy():
     cases = validation.random_quad_cases(200, seed=0)
     f1 = validation.accuracy(table, cases, references(cases, None))
     schlick = validation.accuracy(table, cases, references(cases, 0.04), 0.04)
-    assert f1.relative_rms < 0.025 and f1.median_relative < 0.035, f1
+    assert f1.relative_rms < 0.0146 and f1.median_relative < 0.03, f1
     assert schlick.relative_rms < 0.10 and schlick.median_relative < 0.07, schlick
