@@ -34,6 +34,8 @@ def build_parser() -> Parser:
                         "Heitz et al.'s fitLTC uses 3)")
     p.add_argument("--fresnel-f0", type=float, default=0.0,
                    help="also fit the lobe weighted by Schlick's F with this F0 (default 0: off)")
+    p.add_argument("--fresnel-weight", type=float, default=1.0,
+                   help="weight of that Schlick term against the F = 1 term (default 1)")
     p.add_argument("--precision", choices=("float", "double"), default="float")
     return p
 
@@ -51,11 +53,14 @@ def main(argv: list[str] | None = None) -> int:
             raise InputError(f"--samples: must be a multiple of 4, got {args.samples}")
         if args.size < 2:
             raise InputError(f"--size: must be at least 2, got {args.size}")
+        if not 0 <= args.fresnel_weight <= 1000:
+            raise InputError(f"--fresnel-weight: must be in [0, 1000], got {args.fresnel_weight}")
         if args.out.suffix.lower() not in (".exr", ".npz"):
             raise InputError(f"{args.out}: table files must end in .exr or .npz")
         opts = fitting.FitOptions(size=args.size, samples=args.samples, masking=args.masking,
                                   precision=args.precision, error_power=args.error_power,
-                                  parametrization=args.parametrization, fresnel_f0=args.fresnel_f0)
+                                  parametrization=args.parametrization, fresnel_f0=args.fresnel_f0,
+                                  fresnel_weight=args.fresnel_weight)
         bar = Progress("fitting", args.size, "rows")
         result = fitting.fit(opts, progress=lambda done, total: bar.update(done))
         table = LTCTable(result.m_inv, result.norm, result.fresnel, result.lobe_error, args.masking, {
@@ -64,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
             "ltc_error_power": str(args.error_power),
             "ltc_parametrization": args.parametrization,
             "ltc_fresnel_f0": str(args.fresnel_f0),
+            "ltc_fresnel_weight": str(args.fresnel_weight),
             "ltc_fit_seconds": f"{result.seconds:.2f}",
         })
         table.save(args.out)

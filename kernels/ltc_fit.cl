@@ -15,14 +15,19 @@
 
 /* cos theta_v is kept below grazing: the lobe at exactly 90 degrees is degenerate. */
 #define COS_THETA_V_MIN ((real)0.0008)
-/* Exponent of the fit objective (3 as in the reference fitter). */
+/* Exponent p of the objective integral |f cos - norm D_ltc|^p (the host passes
+ * FitOptions.error_power: 1, the L1 distance, by default; the reference fitter uses 3). */
 #ifndef ERROR_POWER
-#define ERROR_POWER 3
+#define ERROR_POWER 1
 #endif
 #define LTC_STRIDE 11
 /* F0 (in thousandths) of the Schlick part of the objective; 0 fits the F = 1 lobe only. */
 #ifndef FIT_F0_PERMILLE
 #define FIT_F0_PERMILLE 0
+#endif
+/* Weight (in thousandths) of that Schlick part against the F = 1 part. */
+#ifndef FIT_FRESNEL_WEIGHT_PERMILLE
+#define FIT_FRESNEL_WEIGHT_PERMILLE 1000
 #endif
 
 inline real3 cell_view(real u)
@@ -160,8 +165,8 @@ inline realv error_term(realv f, realv ltc, realv pdf_sum)
 /* Fit error of K candidates, one work-item per (candidate, block of BRDF_VECTOR_WIDTH samples);
  * the host sums the blocks. ltc: [K, LTC_STRIDE]; cand_cell: [K]; out: [K * S * S / width].
  * With FIT_F0 > 0 the objective also matches the lobe with Schlick's F (F0 = FIT_F0) against
- * (F0 norm + (1 - F0) fresnel) D_ltc, each part divided by its magnitude^ERROR_POWER, so one
- * matrix serves both terms of the table's split. */
+ * (F0 norm + (1 - F0) fresnel) D_ltc, each part divided by its magnitude^ERROR_POWER and the
+ * Schlick part weighted by FIT_FRESNEL_WEIGHT, so one matrix serves both terms of the table's split. */
 __kernel void fit_error(__global const real *ltc, __global const int *cand_cell,
                         __global const real *cell_r, __global const real *cell_u,
                         __global const real *cell_norm, __global const real *cell_fresnel, int samples,
@@ -186,7 +191,7 @@ __kernel void fit_error(__global const real *ltc, __global const int *cand_cell,
     realv err_f = error_term(p.f_l * (f0 + ((real)1 - f0) * p.schlick_l), p.ltc_l * ratio, p.pdf_l) +
                   error_term(p.f_b * (f0 + ((real)1 - f0) * p.schlick_b), p.ltc_b * ratio, p.pdf_b);
     real scale = pown(norm / norm_f, ERROR_POWER);
-    err += err_f * scale;
+    err += err_f * (scale * (real)FIT_FRESNEL_WEIGHT_PERMILLE * (real)0.001);
 #endif
     out[g] = sum_lanes(err);
 }

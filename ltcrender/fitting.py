@@ -53,6 +53,8 @@ class FitOptions:
     parametrization: str = "tilted"
     # F0 of a Schlick-weighted second term in the objective (0: the F = 1 lobe only).
     fresnel_f0: float = 0.0
+    # Weight of that second term against the F = 1 term (used only when fresnel_f0 > 0).
+    fresnel_weight: float = 1.0
 
     def __post_init__(self) -> None:
         if self.size < 2:
@@ -63,6 +65,8 @@ class FitOptions:
             raise ValueError(f"masking: expected one of {', '.join(MASKINGS)}, got {self.masking!r}")
         if self.parametrization not in ("tilted", "reference"):
             raise ValueError(f"parametrization: expected 'tilted' or 'reference', got {self.parametrization!r}")
+        if not (0.0 <= self.fresnel_weight <= 1000.0):
+            raise ValueError(f"fresnel_weight: expected a value in [0, 1000], got {self.fresnel_weight}")
         if self.error_power not in (1, 2, 3):
             raise ValueError(f"error_power: expected 1, 2 or 3, got {self.error_power}")
 
@@ -127,7 +131,8 @@ class _Kernels:
 
         defines = (("MASKING", str(MASKINGS[opts.masking])), ("ERROR_POWER", str(opts.error_power)),
                    ("BRDF_VECTOR_WIDTH", str(VECTOR_WIDTH)),
-                   ("FIT_F0_PERMILLE", str(int(round(opts.fresnel_f0 * 1000)))))
+                   ("FIT_F0_PERMILLE", str(int(round(opts.fresnel_f0 * 1000)))),
+                   ("FIT_FRESNEL_WEIGHT_PERMILLE", str(int(round(opts.fresnel_weight * 1000)))))
         program = runtime.get_program("ltc_fit.cl", opts.precision, defines)
         self.kernels = {name: cl.Kernel(program, name) for name in
                         ("brdf_samples", "cosine_samples", "lobe_moments", "fit_error", "lobe_l1_error")}

@@ -43,6 +43,7 @@ MORE_BAD_ARGUMENTS = {
     "samples_zero": (["--samples", "0"], "--samples"),
     "unknown_masking": (["--masking", "beckmann"], "--masking"),
     "error_power": (["--error-power", "4"], "--error-power"),
+    "fresnel_weight": (["--fresnel-f0", "0.04", "--fresnel-weight", "-1"], "--fresnel-weight"),
     "out_is_a_folder": (["--out", "{tmp}"], "directory"),
     "out_under_sys": (["--out", "/sys/ltc-fit-test.npz"], "/sys"),
     "report_under_proc": (["--report", "/proc/ltc-fit-test.png"], "/proc"),

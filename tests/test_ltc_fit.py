@@ -205,6 +205,21 @@ def test_lobe_error_equals_l1_distance(fit16):
         assert abs(result.lobe_error[i, j] - l1) < 0.08 * l1 + 0.003, (i, j, result.lobe_error[i, j], l1)
 
 
+def test_fresnel_weight_trades_the_f1_lobe_for_the_schlick_one():
+    """Weight 0 drops the Schlick term (the F = 1 fit exactly); a larger weight fits the F = 1 lobe
+    less closely (its relative L1 distance grows), in the mean over the cells."""
+    def fit(**kw):
+        return fitting.fit(fitting.FitOptions(size=8, samples=16, **kw))
+
+    f1 = fit()
+    zero = fit(fresnel_f0=0.04, fresnel_weight=0.0)
+    assert np.array_equal(zero.params, f1.params)
+    errors = [fit(fresnel_f0=0.04, fresnel_weight=w).lobe_error.mean() for w in (0.25, 1.0)]
+    assert f1.lobe_error.mean() < errors[0] < errors[1], (f1.lobe_error.mean(), errors)
+    with pytest.raises(ValueError, match="fresnel_weight"):
+        fitting.FitOptions(fresnel_weight=-1.0)
+
+
 def test_reference_parametrization_keeps_the_average_tilt():
     n = 8
     result = fitting.fit(fitting.FitOptions(size=n, parametrization="reference"))
