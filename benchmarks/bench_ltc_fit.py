@@ -124,34 +124,28 @@ def main(argv: list[str] | None = None) -> int:
     print(f"warm-up (program builds + two 4 x 4 fits): {warmup:.2f} s", flush=True)
 
     fits = []  # (label, samples, parametrization, times, result, table)
+
+    def add_fit(label: str, **options) -> None:
+        opts = fitting.FitOptions(size=args.size, **options)
+        times, result, table = timed_fit(opts, args.repeat)
+        fits.append((label, opts.samples, opts.parametrization, times, result, table))
+        print(f"fit {args.size}x{args.size}, {label}: " + ", ".join(f"{t:.2f}" for t in times) + " s", flush=True)
+
     for samples in args.samples:
-        times, result, table = timed_fit(fitting.FitOptions(size=args.size, samples=samples), args.repeat)
-        fits.append((f"tilted (4 params), {samples} x {samples}", samples, "tilted", times, result, table))
-        print(f"fit {args.size}x{args.size}, tilted, samples {samples}: " + ", ".join(f"{t:.2f}" for t in times)
-              + " s", flush=True)
+        add_fit(f"tilted (4 params), {samples} x {samples}", samples=samples)
     s = args.reference_samples
     # fitLTC's own objective is the cube of the lobe difference (REFERENCE_ERROR_POWER).
-    times, result, table = timed_fit(fitting.FitOptions(size=args.size, samples=s, parametrization="reference",
-                                                        error_power=REFERENCE_ERROR_POWER), args.repeat)
-    fits.append((f"reference (3 params, cubic objective: fitLTC), {s} x {s}", s, "reference", times, result,
-                 table))
-    times, result, table = timed_fit(fitting.FitOptions(size=args.size, samples=s,
-                                                        error_power=REFERENCE_ERROR_POWER), args.repeat)
-    fits.append((f"tilted (4 params), cubic objective (`--error-power 3`), {s} x {s}", s, "tilted", times,
-                 result, table))
-    print(f"fit {args.size}x{args.size}, reference, samples {s}: " + ", ".join(f"{t:.2f}" for t in times) + " s",
-          flush=True)
+    add_fit(f"reference (3 params, cubic objective: fitLTC), {s} x {s}", samples=s, parametrization="reference",
+            error_power=REFERENCE_ERROR_POWER)
+    add_fit(f"tilted (4 params), cubic objective (`--error-power 3`), {s} x {s}", samples=s,
+            error_power=REFERENCE_ERROR_POWER)
     # The single-matrix split (CONVENTIONS section 5) shares one shape between the F = 1 lobe and the
     # Schlick-weighted one: fitting to both (`ltc-fit --fresnel-f0 0.04`) moves along that trade-off.
     for parametrization, label, power in (("tilted", "tilted (4 params)", 1),
                                           ("reference", "reference (3 params, cubic)", REFERENCE_ERROR_POWER)):
-        opts = fitting.FitOptions(size=args.size, samples=s, parametrization=parametrization,
-                                  fresnel_f0=FRESNEL_OBJECTIVE_F0, error_power=power)
-        times, result, table = timed_fit(opts, args.repeat)
-        fits.append((f"{label}, {s} x {s}, F = 1 and Schlick F0 = {FRESNEL_OBJECTIVE_F0:g} in the objective "
-                     f"(`--fresnel-f0 {FRESNEL_OBJECTIVE_F0:g}`)", s, parametrization, times, result, table))
-        print(f"fit {args.size}x{args.size}, {parametrization}, fresnel-f0 {FRESNEL_OBJECTIVE_F0:g}: "
-              + ", ".join(f"{t:.2f}" for t in times) + " s", flush=True)
+        add_fit(f"{label}, {s} x {s}, F = 1 and Schlick F0 = {FRESNEL_OBJECTIVE_F0:g} in the objective "
+                f"(`--fresnel-f0 {FRESNEL_OBJECTIVE_F0:g}`)", samples=s, parametrization=parametrization,
+                fresnel_f0=FRESNEL_OBJECTIVE_F0, error_power=power)
 
     t0 = time.perf_counter()
     cases = validation.random_quad_cases(args.cases, seed=0)

@@ -181,19 +181,25 @@ def main(argv: list[str] | None = None) -> int:
                               lod_scale_rough=spec if rough is None else rough, lod_scale_diffuse=diffuse,
                               bias_max=bias_max)
 
+    def grid_search(rows, cols, options_at):
+        """Every cell's objective, the grid of their step/smooth means and the best cell's index."""
+        per = [[objective(options_at(r, c)) for c in cols] for r in rows]
+        err = np.array([[(c["step"] + c["smooth"]) / 2 for c in row] for row in per])
+        return per, err, np.unravel_index(np.argmin(err), err.shape)
+
+    def parts(c: dict) -> str:
+        return f"step {100 * c['step']:.2f} %, smooth {100 * c['smooth']:.2f} %"
+
     # one specular scale for every roughness: the default is on this grid only if it is one too
     marks = (default_mark(LOD_SCALE_GRID, LOD_SCALE_DIFFUSE_GRID, defaults["lod_scale"], defaults["lod_scale_diffuse"])
              if defaults["lod_scale"] == defaults["lod_scale_rough"] else {})
     best = {}
     for fetch in ltc.FETCHES:
-        per = [[objective(options(fetch, s, d, base.bias_max)) for d in LOD_SCALE_DIFFUSE_GRID] for s in LOD_SCALE_GRID]
-        err2 = np.array([[(c["step"] + c["smooth"]) / 2 for c in row] for row in per])
-        i2, j2 = np.unravel_index(np.argmin(err2), err2.shape)
+        per, err2, (i2, j2) = grid_search(LOD_SCALE_GRID, LOD_SCALE_DIFFUSE_GRID,
+                                          lambda sp, d, f=fetch: options(f, sp, d, base.bias_max))
         spec, diffuse = LOD_SCALE_GRID[i2], LOD_SCALE_DIFFUSE_GRID[j2]
-        per_r = [[objective(options(fetch, s, diffuse, base.bias_max, q)) for q in LOD_SCALE_ROUGH_GRID]
-                 for s in LOD_SCALE_GRID]
-        err_r = np.array([[(c["step"] + c["smooth"]) / 2 for c in row] for row in per_r])
-        ir, jr = np.unravel_index(np.argmin(err_r), err_r.shape)
+        per_r, err_r, (ir, jr) = grid_search(LOD_SCALE_GRID, LOD_SCALE_ROUGH_GRID,
+                                             lambda sp, q, f=fetch, d=diffuse: options(f, sp, d, base.bias_max, q))
         glossy, rough = LOD_SCALE_GRID[ir], LOD_SCALE_ROUGH_GRID[jr]
         bias_errors = []
         if fetch != "original":
@@ -209,9 +215,8 @@ def main(argv: list[str] | None = None) -> int:
         report("")
         grid_table(report, LOD_SCALE_GRID, LOD_SCALE_DIFFUSE_GRID, err2, "specular", "diffuse", marks)
         report("")
-        c = per[i2][j2]
         report(f"Best: LOD_SCALE = {spec:g}, LOD_SCALE_DIFFUSE = {diffuse:g}: {100 * err2[i2, j2]:.2f} % "
-               f"(step {100 * c['step']:.2f} %, smooth {100 * c['smooth']:.2f} %). {flatness(err2)} "
+               f"({parts(per[i2][j2])}). {flatness(err2)} "
                f"One scale for both: {one_scale_text(err2)}.")
         report("")
         report(f"At LOD_SCALE_DIFFUSE = {diffuse:g}, the specular scale at roughness 0 (LOD_SCALE, rows) and at "
@@ -222,9 +227,8 @@ def main(argv: list[str] | None = None) -> int:
                        if defaults["lod_scale_diffuse"] == diffuse else {})
         grid_table(report, LOD_SCALE_GRID, LOD_SCALE_ROUGH_GRID, err_r, "r = 0", "r = 1", rough_marks)
         report("")
-        c = per_r[ir][jr]
         report(f"Best: LOD_SCALE = {glossy:g}, LOD_SCALE_ROUGH = {rough:g}: {100 * err_r[ir, jr]:.2f} % "
-               f"(step {100 * c['step']:.2f} %, smooth {100 * c['smooth']:.2f} %), against "
+               f"({parts(per_r[ir][jr])}), against "
                f"{100 * err2[i2, j2]:.2f} % with one specular scale.")
         if bias_errors:
             report("")
