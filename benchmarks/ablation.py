@@ -34,7 +34,7 @@ from benchmarks_md import write_section
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from reconstruct import load_model, patterns, procedural  # noqa: E402
+from reconstruct import baselines, load_model, patterns, procedural  # noqa: E402
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf, linear_to_srgb  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
 from reconstruct.imageio import write_exr, write_png  # noqa: E402
@@ -45,6 +45,8 @@ PICKED_FILE = "picked_pattern.exr"
 LABELS = {"learned": "learned", "constant": "constant", "linear": "linear light", "step": "step edge",
           "point": "point light", "picked": "hand-picked"}
 FIGURE_TILE = 128
+TRAIN_WALL_FILE = "train_wall_seconds.txt"
+PROBE_MATERIALS = 512  # training materials the mean maps and the linear probes are fitted on
 
 
 def pattern_argument(name: str, out: Path, size: int) -> str:
@@ -95,16 +97,26 @@ def train_all(args: argparse.Namespace, steps: int, pattern_size: int) -> float:
     return time.perf_counter() - start
 
 
-def evaluate_run(name: str, run: Path, maps: torch.Tensor, seeds: list[int], cache: Path) -> dict:
+def probe_rmse(model, train_maps: torch.Tensor, exact: torch.Tensor, maps: torch.Tensor) -> float:
+    """Average map RMSE on the held-out ``exact`` inputs of the per-pixel linear probe fitted on
+    ``train_maps`` rendered online under the model's pattern (reconstruct/baselines.py)."""
+    train_images = render_images(train_maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
+    weights = baselines.fit_probe(train_images, train_maps)
+    return map_rmse(baselines.predict_probe(weights, exact), maps)["average"]
+
+
+def evaluate_run(name: str, run: Path, maps: torch.Tensor, seeds: list[int], cache: Path,
+                 train_maps: torch.Tensor) -> dict:
     model = load_model(run / "model.pt")
     exact, _ = exact_inputs(model, maps, seeds, cache)
     online = render_images(maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
     pred = predict_batched(model, exact)
     m = map_rmse(pred, maps)
+    probe = probe_rmse(model, train_maps, exact, maps)
     online_avg = map_rmse(predict_batched(model, online), maps)["average"]
     validation = list(csv.DictReader(open(run / "validation.csv")))
     return {"pattern": name, **{k: m[k] for k in ("normal", "diffuse", "roughness", "specular", "average")},
-            "relit": relight_rmse(pred, maps, model.setup), "online_average": online_avg,
+            "relit": relight_rmse(pred, maps, model.setup), "online_average": online_avg, "probe_average": probe,
             "validation_average": float(validation[-1]["average"]) if validation else float("nan"),
             "steps": int(model.info.get("steps", 0)), "_pattern": model.pattern, "_input": exact, "_pred": pred,
             "_kind": model.pattern_kind}
@@ -151,7 +163,7 @@ def main() -> None:
     p.add_argument("--config", type=Path, default=ROOT / "configs" / "ablation.toml")
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "ablation")
     p.add_argument("--parallel", type=int, default=2, help="runs trained at once, one core each")
-    p.add_argument("--count", type=int, default=24, help="held-out materials")
+    p.add_argument("--count", type=int, default=48, help="held-out materials")
     p.add_argument("--figure-index", type=int, default=0, help="held-out material shown in the figure")
     p.add_argument("--cache", type=Path, default=Path("/tmp/bench_cache"))
     p.add_argument("--evaluate-only", action="store_true", help="score the runs as they are")
@@ -161,18 +173,25 @@ def main() -> None:
     args.out = args.out.resolve()
     config = load_config(args.config)
     seeds = procedural.test_seeds(args.count)
-    maps = procedural.generate_batch(seeds, config.size)
+    # a run scored alone is scored at its own size, which need not be the config's
+    size = int(load_model(args.score / "model.pt").info.get("size", config.size)) if args.score else config.size
+    maps = procedural.generate_batch(seeds, size)
+    train_maps = procedural.generate_batch([procedural.train_seed(i) for i in range(PROBE_MATERIALS)], size)
     if args.score:
-        row = evaluate_run(args.score.name, args.score, maps, seeds, args.cache)
+        row = evaluate_run(args.score.name, args.score, maps, seeds, args.cache, train_maps)
         print(", ".join(f"{k} {v:.5f}" if isinstance(v, float) else f"{k} {v}"
                         for k, v in row.items() if not k.startswith("_")))
         return
-    train_seconds = 0.0 if args.evaluate_only else train_all(args, config.steps, config.pattern_size)
+    wall_file = args.out / TRAIN_WALL_FILE  # so that --evaluate-only still reports the training time
+    if not args.evaluate_only:
+        wall_file.write_text(f"{train_all(args, config.steps, config.pattern_size):.1f}\n")
+    train_seconds = float(wall_file.read_text()) if wall_file.exists() else float("nan")
     start = time.perf_counter()
-    rows = [evaluate_run(n, args.out / n, maps, seeds, args.cache) for n in patterns.ABLATION_PATTERNS]
+    rows = [evaluate_run(n, args.out / n, maps, seeds, args.cache, train_maps) for n in patterns.ABLATION_PATTERNS]
+    mean_row = map_rmse(baselines.predict_mean_maps(baselines.mean_maps(train_maps), maps), maps)
     eval_seconds = time.perf_counter() - start
     fields = ["pattern", "steps", "normal", "diffuse", "roughness", "specular", "average", "relit",
-              "online_average", "validation_average"]
+              "online_average", "probe_average", "validation_average"]
     with open(args.out / "ablation.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(fields)
@@ -182,24 +201,33 @@ def main() -> None:
     best = min(rows, key=lambda r: r["average"])
     rel = os.path.relpath(args.out, ROOT)
     lines = ["## Table 2 ablation: light patterns (`benchmarks/ablation.py`)", "",
-             f"- command: `python benchmarks/ablation.py` (config `{os.path.relpath(args.config, ROOT)}`: "
+             f"- command: `python benchmarks/ablation.py --out {rel} --count {args.count}` "
+             f"(config `{os.path.relpath(args.config, ROOT)}`: "
              f"{config.steps} steps, batch {config.batch}, {config.size} x {config.size} maps, "
              f"{config.pattern_size}^2 pattern, seed {config.seed}, critic {'on' if config.critic else 'off'}, "
              f"learning rates {config.lr_schedule}"
              + (f" from step {config.lr_decay_from}" if config.lr_schedule == "cosine" else "")
              + f", learned pattern parametrisation {config.pattern_parametrization}"
              + (f" on a {config.pattern_grid}^2 logit grid" if config.pattern_grid else "") + ")",
-             f"- training wall time this invocation: {train_seconds / 60:.1f} min ({args.parallel} runs at once, "
-             f"one core each); evaluation {eval_seconds:.0f} s",
+             f"- training wall time, last training invocation: {train_seconds / 60:.1f} min "
+             f"({args.parallel} runs at once, one core each); evaluation {eval_seconds:.0f} s",
              f"- scored on {len(seeds)} held-out procedural materials (seeds {seeds[0]}..{seeds[-1]}), inputs "
              "rendered by the exact renderer under each model's own pattern (point light: the point-light "
              "renderer); maps encoded as stored images; re-render RMSE under 3 novel point lights", "",
-             "| pattern | normal | diffuse | roughness | specular | average | re-render | average, LTC inputs |",
-             "|---|---|---|---|---|---|---|---|"]
+             f"- reference predictors fitted on {PROBE_MATERIALS} training materials (reconstruct/baselines.py): "
+             "the image-free mean maps, and per pattern a per-pixel linear least-squares probe of the image "
+             "(online renders for fitting, the same exact inputs for scoring); a network near the mean maps "
+             "has learned little beyond per-material averages", "",
+             "| pattern | normal | diffuse | roughness | specular | average | re-render | average, LTC inputs "
+             "| linear probe, average |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         avg = f"**{r['average']:.4f}**" if r is best else f"{r['average']:.4f}"
         lines.append(f"| {LABELS[r['pattern']]} | {r['normal']:.4f} | {r['diffuse']:.4f} | {r['roughness']:.4f} | "
-                     f"{r['specular']:.4f} | {avg} | {r['relit']:.4f} | {r['online_average']:.4f} |")
+                     f"{r['specular']:.4f} | {avg} | {r['relit']:.4f} | {r['online_average']:.4f} | "
+                     f"{r['probe_average']:.4f} |")
+    lines.append(f"| *mean maps, no image* | {mean_row['normal']:.4f} | {mean_row['diffuse']:.4f} | "
+                 f"{mean_row['roughness']:.4f} | {mean_row['specular']:.4f} | {mean_row['average']:.4f} | | | |")
     verdict = "PASS" if best["pattern"] == "learned" else "FAIL"
     lines += ["", f"Lowest average map RMSE: {LABELS[best['pattern']]} (target: the learned pattern): **{verdict}**.",
               f"Figure: `{rel}/ablation.png` (held-out material {seeds[args.figure_index]}); per-run configs, "
