@@ -213,7 +213,7 @@ def main() -> None:
              f"({args.parallel} runs at once, one core each); evaluation {eval_seconds:.0f} s",
              f"- scored on {len(seeds)} held-out procedural materials (seeds {seeds[0]}..{seeds[-1]}), inputs "
              "rendered by the exact renderer under each model's own pattern (point light: the point-light "
-             "renderer); maps encoded as stored images; re-render RMSE under 3 novel point lights", "",
+             "renderer); maps encoded as stored images; re-render RMSE under 3 novel point lights",
              f"- reference predictors fitted on {PROBE_MATERIALS} training materials (reconstruct/baselines.py): "
              "the image-free mean maps, and per pattern a per-pixel linear least-squares probe of the image "
              "(online renders for fitting, the same exact inputs for scoring); a network near the mean maps "
