@@ -8,10 +8,16 @@ not trained again, an interrupted one resumes from its checkpoint. Each model is
 held-out procedural materials rendered by the *exact* renderer under its own pattern (the point
 light by the point-light renderer), as ``bench_model.py`` does, and on online (LTC) inputs.
 
-Writes ``OUT/ablation.csv``, ``OUT/ablation.png`` (each pattern, one material's input and
-predicted maps under it) and the ``<!-- ablation -->`` section of BENCHMARKS.md.
+``--seeds`` repeats every run under other seeds (``svbrdf-train --seed``: other initial weights
+and image noise, the same training batches); the config's seed trains in ``OUT/<pattern>``, another
+seed S in ``OUT/seedS/<pattern>``. The table then holds each pattern's mean over the seeds and its
+spread, and the target is judged on the means: one seed's ranking of close patterns is noise.
 
-    python benchmarks/ablation.py [--config configs/ablation.toml] [--out runs/ablation] [--parallel 2]
+Writes ``OUT/ablation.csv`` (a row per seed and pattern), ``OUT/ablation.png`` (each pattern, one
+material's input and predicted maps under it, the config's seed) and the ``<!-- ablation -->``
+section of BENCHMARKS.md.
+
+    python benchmarks/ablation.py [--config configs/ablation.toml] [--out runs/ablation] [--seeds 0 1 2]
     python benchmarks/ablation.py --score runs/ablation_experiments/learned_grid32   # one run's scores
 """
 
@@ -60,6 +66,10 @@ def pattern_argument(name: str, out: Path, size: int) -> str:
     return f"picked:{path}"
 
 
+def run_folder(out: Path, name: str, seed: int, config_seed: int) -> Path:
+    return out / name if seed == config_seed else out / f"seed{seed}" / name
+
+
 def finished_steps(run: Path) -> int:
     try:
         return int(load_model(run / "model.pt").info.get("steps", 0))
@@ -67,33 +77,35 @@ def finished_steps(run: Path) -> int:
         return 0
 
 
-def train_all(args: argparse.Namespace, steps: int, pattern_size: int) -> float:
-    """Train (or resume) every run that has not reached ``steps``; returns the wall time."""
+def train_all(args: argparse.Namespace, config) -> float:
+    """Train (or resume) every (seed, pattern) run that has not reached the config's steps, seed by
+    seed; returns the wall time."""
     env = dict(os.environ, POCL_MAX_PTHREAD_COUNT="1", OMP_NUM_THREADS="1")
-    queue = [n for n in patterns.ABLATION_PATTERNS if finished_steps(args.out / n) < steps]
-    running: list[tuple[str, subprocess.Popen]] = []
+    queue = [(n, s, run_folder(args.out, n, s, config.seed)) for s in args.seeds for n in patterns.ABLATION_PATTERNS]
+    queue = [item for item in queue if finished_steps(item[2]) < config.steps]
+    running: list[tuple[str, Path, subprocess.Popen]] = []
     start = time.perf_counter()
     while queue or running:
         while queue and len(running) < args.parallel:
-            name = queue.pop(0)
-            run = args.out / name
+            name, seed, run = queue.pop(0)
             run.mkdir(parents=True, exist_ok=True)
             cmd = [sys.executable, "-m", "cli.svbrdf_train", "--config", str(args.config), "--out", str(run),
-                   "--pattern", pattern_argument(name, args.out, pattern_size), "--resume"]
+                   "--pattern", pattern_argument(name, args.out, config.pattern_size), "--seed", str(seed), "--resume"]
             log = open(run / "train.log", "a")
             log.write(f"\n$ {' '.join(cmd)}\n")
             log.flush()
-            running.append((name, subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)))
-            print(f"training {name} -> {run}", flush=True)
+            proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
+            running.append((f"{name} seed {seed}", run, proc))
+            print(f"training {name} seed {seed} -> {run}", flush=True)
         time.sleep(5)
         for item in list(running):
-            name, proc = item
+            label, run, proc = item
             if proc.poll() is not None:
                 running.remove(item)
                 if proc.returncode:
-                    raise SystemExit(f"ablation: training {name} failed (exit {proc.returncode}), "
-                                     f"see {args.out / name / 'train.log'}")
-                print(f"finished {name} ({time.perf_counter() - start:.0f} s)", flush=True)
+                    raise SystemExit(f"ablation: training {label} failed (exit {proc.returncode}), "
+                                     f"see {run / 'train.log'}")
+                print(f"finished {label} ({time.perf_counter() - start:.0f} s)", flush=True)
     return time.perf_counter() - start
 
 
@@ -107,6 +119,7 @@ def probe_rmse(model, train_maps: torch.Tensor, exact: torch.Tensor, maps: torch
 
 def evaluate_run(name: str, run: Path, maps: torch.Tensor, seeds: list[int], cache: Path,
                  train_maps: torch.Tensor) -> dict:
+    """One run's scores (floats) and, under ``_`` keys, its pattern, inputs and predictions."""
     model = load_model(run / "model.pt")
     exact, _ = exact_inputs(model, maps, seeds, cache)
     online = render_images(maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
@@ -158,10 +171,27 @@ def figure(rows: list[dict], maps: torch.Tensor, index: int, path: Path) -> None
     write_png(path, np.concatenate(parts, axis=0), bits=8)
 
 
+SCORES = ("normal", "diffuse", "roughness", "specular", "average", "relit", "online_average", "probe_average",
+          "validation_average")
+
+
+def seed_means(rows: list[dict]) -> list[dict]:
+    """Per pattern, in ABLATION_PATTERNS order: every score averaged over the seeds, the per-seed
+    averages and their spread (largest minus smallest)."""
+    means = []
+    for name in patterns.ABLATION_PATTERNS:
+        runs = [r for r in rows if r["pattern"] == name]
+        averages = [r["average"] for r in runs]
+        means.append({"pattern": name, **{k: float(np.mean([r[k] for r in runs])) for k in SCORES},
+                      "per_seed": averages, "spread": max(averages) - min(averages)})
+    return means
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--config", type=Path, default=ROOT / "configs" / "ablation.toml")
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "ablation")
+    p.add_argument("--seeds", type=int, nargs="+", help="training seeds (default: the config's)")
     p.add_argument("--parallel", type=int, default=2, help="runs trained at once, one core each")
     p.add_argument("--count", type=int, default=48, help="held-out materials")
     p.add_argument("--figure-index", type=int, default=0, help="held-out material shown in the figure")
@@ -172,6 +202,7 @@ def main() -> None:
     args = p.parse_args()
     args.out = args.out.resolve()
     config = load_config(args.config)
+    args.seeds = list(dict.fromkeys(args.seeds or [config.seed]))
     seeds = procedural.test_seeds(args.count)
     # a run scored alone is scored at its own size, which need not be the config's
     size = int(load_model(args.score / "model.pt").info.get("size", config.size)) if args.score else config.size
@@ -184,31 +215,43 @@ def main() -> None:
         return
     wall_file = args.out / TRAIN_WALL_FILE  # so that --evaluate-only still reports the training time
     if not args.evaluate_only:
-        wall_file.write_text(f"{train_all(args, config.steps, config.pattern_size):.1f}\n")
+        wall_file.write_text(f"{train_all(args, config):.1f}\n")
     train_seconds = float(wall_file.read_text()) if wall_file.exists() else float("nan")
     start = time.perf_counter()
-    rows = [evaluate_run(n, args.out / n, maps, seeds, args.cache, train_maps) for n in patterns.ABLATION_PATTERNS]
+    rows = []
+    for seed in args.seeds:
+        for n in patterns.ABLATION_PATTERNS:
+            row = evaluate_run(n, run_folder(args.out, n, seed, config.seed), maps, seeds, args.cache, train_maps)
+            rows.append({"seed": seed, **row})
+            print(f"scored {n} seed {seed}: average {row['average']:.4f}", flush=True)
     mean_row = map_rmse(baselines.predict_mean_maps(baselines.mean_maps(train_maps), maps), maps)
     eval_seconds = time.perf_counter() - start
-    fields = ["pattern", "steps", "normal", "diffuse", "roughness", "specular", "average", "relit",
-              "online_average", "probe_average", "validation_average"]
+    fields = ["seed", "pattern", "steps", *SCORES]
     with open(args.out / "ablation.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(fields)
         for r in rows:
             w.writerow([r[k] if isinstance(r[k], (str, int)) else f"{r[k]:.5f}" for k in fields])
-    figure(rows, maps, args.figure_index, args.out / "ablation.png")
-    best = min(rows, key=lambda r: r["average"])
+    figure([r for r in rows if r["seed"] == args.seeds[0]], maps, args.figure_index, args.out / "ablation.png")
+    means = seed_means(rows)
+    best = min(means, key=lambda r: r["average"])
+    wins = sum(min((r for r in rows if r["seed"] == s), key=lambda r: r["average"])["pattern"] == "learned"
+               for s in args.seeds)
     rel = os.path.relpath(args.out, ROOT)
+    seed_text = " ".join(map(str, args.seeds))
+    over = f"mean over seeds {seed_text}" if len(args.seeds) > 1 else f"seed {args.seeds[0]}"
     lines = ["## Table 2 ablation: light patterns (`benchmarks/ablation.py`)", "",
-             f"- command: `python benchmarks/ablation.py --out {rel} --count {args.count}` "
+             f"- command: `python benchmarks/ablation.py --out {rel} --count {args.count}"
+             + (f" --seeds {seed_text}" if args.seeds != [config.seed] else "") + "` "
              f"(config `{os.path.relpath(args.config, ROOT)}`: "
              f"{config.steps} steps, batch {config.batch}, {config.size} x {config.size} maps, "
-             f"{config.pattern_size}^2 pattern, seed {config.seed}, critic {'on' if config.critic else 'off'}, "
+             f"{config.pattern_size}^2 pattern, critic {'on' if config.critic else 'off'}, "
              f"learning rates {config.lr_schedule}"
              + (f" from step {config.lr_decay_from}" if config.lr_schedule == "cosine" else "")
              + f", learned pattern parametrisation {config.pattern_parametrization}"
              + (f" on a {config.pattern_grid}^2 logit grid" if config.pattern_grid else "") + ")",
+             f"- training seeds {seed_text} (initial weights and image noise; the training batches are the same "
+             f"materials for every seed); every figure below is the {over}",
              f"- training wall time, last training invocation: {train_seconds / 60:.1f} min "
              f"({args.parallel} runs at once, one core each); evaluation {eval_seconds:.0f} s",
              f"- scored on {len(seeds)} held-out procedural materials (seeds {seeds[0]}..{seeds[-1]}), inputs "
@@ -221,18 +264,26 @@ def main() -> None:
              "| pattern | normal | diffuse | roughness | specular | average | re-render | average, LTC inputs "
              "| linear probe, average |",
              "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
+    for r in means:
         avg = f"**{r['average']:.4f}**" if r is best else f"{r['average']:.4f}"
         lines.append(f"| {LABELS[r['pattern']]} | {r['normal']:.4f} | {r['diffuse']:.4f} | {r['roughness']:.4f} | "
                      f"{r['specular']:.4f} | {avg} | {r['relit']:.4f} | {r['online_average']:.4f} | "
                      f"{r['probe_average']:.4f} |")
     lines.append(f"| *mean maps, no image* | {mean_row['normal']:.4f} | {mean_row['diffuse']:.4f} | "
                  f"{mean_row['roughness']:.4f} | {mean_row['specular']:.4f} | {mean_row['average']:.4f} | | | |")
+    if len(args.seeds) > 1:
+        lines += ["", "Average map RMSE per seed:", "",
+                  "| pattern | " + " | ".join(f"seed {s}" for s in args.seeds) + " | mean | spread (max - min) |",
+                  "|---|" + "---|" * (len(args.seeds) + 2)]
+        for r in means:
+            lines.append(f"| {LABELS[r['pattern']]} | " + " | ".join(f"{a:.4f}" for a in r["per_seed"])
+                         + f" | {r['average']:.4f} | {r['spread']:.4f} |")
     verdict = "PASS" if best["pattern"] == "learned" else "FAIL"
-    lines += ["", f"Lowest average map RMSE: {LABELS[best['pattern']]} (target: the learned pattern): **{verdict}**.",
-              f"Figure: `{rel}/ablation.png` (held-out material {seeds[args.figure_index]}); per-run configs, "
-              f"logs, validation curves and patterns under `{rel}/<pattern>/` (checkpoints and models are "
-              "not committed: about 20 MB a run)."]
+    lines += ["", f"Lowest average map RMSE ({over}): {LABELS[best['pattern']]} (target: the learned pattern): "
+              f"**{verdict}**; the learned pattern is the lowest on {wins} of {len(args.seeds)} seeds alone.",
+              f"Figure: `{rel}/ablation.png` (seed {args.seeds[0]}, held-out material {seeds[args.figure_index]}); "
+              f"per-run configs, logs, validation curves and patterns under `{rel}/<pattern>/` and "
+              f"`{rel}/seed<S>/<pattern>/` (checkpoints and models are not committed: about 20 MB a run)."]
     text = "\n".join(lines)
     print(text)
     write_section(ROOT / "BENCHMARKS.md", "ablation", text)
