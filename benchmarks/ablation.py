@@ -128,10 +128,13 @@ def evaluate_run(name: str, run: Path, maps: torch.Tensor, seeds: list[int], cac
     probe = probe_rmse(model, train_maps, exact, maps)
     online_avg = map_rmse(predict_batched(model, online), maps)["average"]
     validation = list(csv.DictReader(open(run / "validation.csv")))
+    per_material = torch.tensor([map_rmse(pred[i:i + 1], maps[i:i + 1])["average"] for i in range(len(maps))],
+                                dtype=torch.float64)
     return {"pattern": name, **{k: m[k] for k in ("normal", "diffuse", "roughness", "specular", "average")},
             "relit": relight_rmse(pred, maps, model.setup), "online_average": online_avg, "probe_average": probe,
             "validation_average": float(validation[-1]["average"]) if validation else float("nan"),
-            "steps": int(model.info.get("steps", 0)), "_pattern": model.pattern, "_input": exact, "_pred": pred,
+            "steps": int(model.info.get("steps", 0)),
+            "_per_material": per_material, "_pattern": model.pattern, "_input": exact, "_pred": pred,
             "_kind": model.pattern_kind}
 
 
@@ -185,6 +188,16 @@ def seed_means(rows: list[dict]) -> list[dict]:
         means.append({"pattern": name, **{k: float(np.mean([r[k] for r in runs])) for k in SCORES},
                       "per_seed": averages, "spread": max(averages) - min(averages)})
     return means
+
+
+def paired_differences(rows: list[dict]) -> dict[str, torch.Tensor]:
+    """Per fixed pattern: for each held-out material, its average map RMSE minus the learned
+    pattern's, both averaged over the seeds (positive: the learned pattern is better there)."""
+    def per_material(name: str) -> torch.Tensor:
+        return torch.stack([r["_per_material"] for r in rows if r["pattern"] == name]).mean(0)
+
+    learned = per_material("learned")
+    return {n: per_material(n) - learned for n in patterns.ABLATION_PATTERNS if n != "learned"}
 
 
 def main() -> None:
@@ -278,6 +291,16 @@ def main() -> None:
         for r in means:
             lines.append(f"| {LABELS[r['pattern']]} | " + " | ".join(f"{a:.4f}" for a in r["per_seed"])
                          + f" | {r['average']:.4f} | {r['spread']:.4f} |")
+    differences = paired_differences(rows)
+    lines += ["", "Paired per material (each held-out material's average map RMSE under a fixed pattern minus "
+              f"under the learned one, {over}; positive favours the learned pattern; s.e. is the standard error "
+              f"over the {len(seeds)} materials):", "",
+              "| fixed pattern | mean difference | s.e. | mean / s.e. | materials where learned is better |",
+              "|---|---|---|---|---|"]
+    for name, d in differences.items():
+        se = float(d.std() / len(d) ** 0.5)
+        lines.append(f"| {LABELS[name]} | {float(d.mean()):+.4f} | {se:.4f} | {float(d.mean()) / se:+.1f} | "
+                     f"{int((d > 0).sum())} of {len(d)} |")
     verdict = "PASS" if best["pattern"] == "learned" else "FAIL"
     lines += ["", f"Lowest average map RMSE ({over}): {LABELS[best['pattern']]} (target: the learned pattern): "
               f"**{verdict}**; the learned pattern is the lowest on {wins} of {len(args.seeds)} seeds alone.",
