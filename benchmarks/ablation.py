@@ -14,7 +14,7 @@ seed S in ``OUT/seedS/<pattern>``. The table then holds each pattern's mean over
 spread, and the target is judged on the means: one seed's ranking of close patterns is noise.
 
 Writes ``OUT/ablation.csv`` (a row per seed and pattern), ``OUT/ablation.png`` (each pattern, one
-material's input and predicted maps under it, the config's seed) and the ``<!-- ablation -->``
+material's input and predicted maps under it, the first seed) and the ``<!-- ablation -->``
 section of BENCHMARKS.md.
 
     python benchmarks/ablation.py [--config configs/ablation.toml] [--out runs/ablation] [--seeds 0 1 2]
