@@ -34,7 +34,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
-from bench_model import exact_inputs, relight_rmse
+from bench_model import capture_identity, exact_inputs, relight_rmse
 from benchmarks_md import write_section
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -109,23 +109,28 @@ def train_all(args: argparse.Namespace, config) -> float:
     return time.perf_counter() - start
 
 
-def probe_rmse(model, train_maps: torch.Tensor, exact: torch.Tensor, maps: torch.Tensor) -> float:
+def probe_rmse(model, train_maps: torch.Tensor, exact: torch.Tensor, maps: torch.Tensor,
+               fitted: dict[bytes, torch.Tensor]) -> float:
     """Average map RMSE on the held-out ``exact`` inputs of the per-pixel linear probe fitted on
-    ``train_maps`` rendered online under the model's pattern (reconstruct/baselines.py)."""
-    train_images = render_images(train_maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
-    weights = baselines.fit_probe(train_images, train_maps)
-    return map_rmse(baselines.predict_probe(weights, exact), maps)["average"]
+    ``train_maps`` rendered online under the model's pattern (reconstruct/baselines.py). A fixed
+    pattern's probe is the same for every seed, so ``fitted`` keeps the weights by pattern."""
+    pattern, kind, setup = capture_identity(model)
+    key = pattern + repr((kind, setup)).encode()
+    if key not in fitted:
+        train_images = render_images(train_maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
+        fitted[key] = baselines.fit_probe(train_images, train_maps)
+    return map_rmse(baselines.predict_probe(fitted[key], exact), maps)["average"]
 
 
 def evaluate_run(name: str, run: Path, maps: torch.Tensor, seeds: list[int], cache: Path,
-                 train_maps: torch.Tensor) -> dict:
+                 train_maps: torch.Tensor, fitted_probes: dict[bytes, torch.Tensor]) -> dict:
     """One run's scores (floats) and, under ``_`` keys, its pattern, inputs and predictions."""
     model = load_model(run / "model.pt")
     exact, _ = exact_inputs(model, maps, seeds, cache)
     online = render_images(maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
     pred = predict_batched(model, exact)
     m = map_rmse(pred, maps)
-    probe = probe_rmse(model, train_maps, exact, maps)
+    probe = probe_rmse(model, train_maps, exact, maps, fitted_probes)
     online_avg = map_rmse(predict_batched(model, online), maps)["average"]
     validation = list(csv.DictReader(open(run / "validation.csv")))
     per_material = torch.tensor([map_rmse(pred[i:i + 1], maps[i:i + 1])["average"] for i in range(len(maps))],
@@ -222,7 +227,7 @@ def main() -> None:
     maps = procedural.generate_batch(seeds, size)
     train_maps = procedural.generate_batch([procedural.train_seed(i) for i in range(PROBE_MATERIALS)], size)
     if args.score:
-        row = evaluate_run(args.score.name, args.score, maps, seeds, args.cache, train_maps)
+        row = evaluate_run(args.score.name, args.score, maps, seeds, args.cache, train_maps, {})
         print(", ".join(f"{k} {v:.5f}" if isinstance(v, float) else f"{k} {v}"
                         for k, v in row.items() if not k.startswith("_")))
         return
@@ -231,10 +236,11 @@ def main() -> None:
         wall_file.write_text(f"{train_all(args, config):.1f}\n")
     train_seconds = float(wall_file.read_text()) if wall_file.exists() else float("nan")
     start = time.perf_counter()
-    rows = []
+    rows, fitted_probes = [], {}
     for seed in args.seeds:
         for n in patterns.ABLATION_PATTERNS:
-            row = evaluate_run(n, run_folder(args.out, n, seed, config.seed), maps, seeds, args.cache, train_maps)
+            row = evaluate_run(n, run_folder(args.out, n, seed, config.seed), maps, seeds, args.cache, train_maps,
+                               fitted_probes)
             rows.append({"seed": seed, **row})
             print(f"scored {n} seed {seed}: average {row['average']:.4f}", flush=True)
     mean_row = map_rmse(baselines.predict_mean_maps(baselines.mean_maps(train_maps), maps), maps)

@@ -33,13 +33,18 @@ RELIGHT_POSITIONS = ((0.0, 0.0, 1.0), (-0.6, 0.4, 0.8), (0.5, -0.5, 0.6))
 RELIGHT_INTENSITY = 0.6
 
 
+def capture_identity(model) -> tuple[bytes, str, dict]:
+    """What a model's captures depend on: its pattern's bytes, the pattern kind (a picked
+    pattern's path left out) and its setup."""
+    return model.pattern.numpy().tobytes(), model.pattern_kind.split(":")[0], model.setup.to_dict()
+
+
 def exact_inputs(model, maps: torch.Tensor, seeds: list[int], cache: Path) -> tuple[torch.Tensor, bool]:
     """The exact-rendered inputs of ``maps`` (the held-out ``seeds``) under the model's pattern
     and setup (the point light for a point-light model), from ``cache`` when there; and whether
     they came from it."""
-    kind = model.pattern_kind.split(":")[0]  # a picked pattern's path is not part of the key
-    key = hashlib.sha1(model.pattern.numpy().tobytes() + repr((seeds, kind, tuple(maps.shape),
-                                                                model.setup.to_dict())).encode())
+    pattern, kind, setup = capture_identity(model)
+    key = hashlib.sha1(pattern + repr((seeds, kind, tuple(maps.shape), setup)).encode())
     path = Path(cache) / f"exact_inputs_{key.hexdigest()[:16]}.pt"
     if path.exists():
         return torch.load(path, weights_only=True), True
