@@ -20,6 +20,8 @@ from __future__ import annotations
 import importlib.resources
 import json
 import os
+import tokenize
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -110,17 +112,15 @@ class LTCTable:
         path = Path(path)
         if not path.is_file():
             raise InputError(f"{path}: no such table file")
+        npz = path.suffix.lower() == ".npz"
+        bad_file = NPZ_ERRORS if npz else EXR_ERRORS
         try:
-            if path.suffix.lower() == ".npz":
-                with np.load(path, allow_pickle=False) as data:
-                    meta = json.loads(str(data["metadata"]))
-                    channels = {k: np.asarray(data[k], np.float32) for k in CHANNELS if k in data}
-            else:
-                channels, meta = _read_exr(path)
-        except InputError:
+            channels, meta = _read_npz(path) if npz else _read_exr(path)
+        except InputError:  # already names the file and the fault
             raise
-        except Exception as exc:  # any decoder failure is a corrupt file
-            raise InputError(f"{path}: not a readable LTC table ({type(exc).__name__}: {exc})") from None
+        except bad_file as exc:
+            detail = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else type(exc).__name__
+            raise InputError(f"{path}: not a readable LTC table ({detail})") from exc
         return cls._from_parts(path, channels, meta, masking)
 
     @classmethod
@@ -176,6 +176,26 @@ def _write_exr(path: Path, channels: dict[str, np.ndarray], meta: dict[str, str]
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage, **meta}
     with OpenEXR.File(header, {k: np.ascontiguousarray(v) for k, v in channels.items()}) as f:
         f.write(str(path))
+
+
+# What a damaged or foreign file raises while it is decoded (found by feeding the readers
+# truncated, overwritten and random files): anything else is a bug and propagates.
+# zipfile, numpy's .npy header parser (tokenize) and json (ValueError) for .npz:
+NPZ_ERRORS = (OSError, EOFError, ValueError, zipfile.BadZipFile, tokenize.TokenError)
+# OpenEXR: RuntimeError when it cannot open a file, ValueError when it finds no image part in it.
+EXR_ERRORS = (OSError, RuntimeError, ValueError)
+
+
+def _read_npz(path: Path) -> tuple[dict[str, np.ndarray], object]:
+    data = np.load(path, allow_pickle=False)
+    if not isinstance(data, np.lib.npyio.NpzFile):  # a single .npy array
+        raise InputError(f"{path}: a .npy array, not an .npz archive of table channels")
+    with data:
+        if "metadata" not in data:
+            raise InputError(f"{path}: no table metadata in the .npz file")
+        meta = json.loads(str(data["metadata"]))
+        channels = {k: np.asarray(data[k], np.float32) for k in CHANNELS if k in data}
+    return channels, meta
 
 
 def _read_exr(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:

@@ -270,3 +270,34 @@ def test_rejects_random_bytes(tmp_path, suffix):
 def test_rejects_missing_file_and_folder(tmp_path):
     check_rejected(tmp_path / "absent.exr", "no such")
     check_rejected(tmp_path, "")  # a folder is not a table file
+
+
+def test_rejects_a_npy_array_named_npz(tmp_path):
+    path = tmp_path / "t.npz"
+    with open(path, "wb") as f:
+        np.save(f, np.zeros((5, 5), np.float32))
+    check_rejected(path, ".npy array")
+
+
+@pytest.mark.parametrize("suffix,reader", [(".exr", "_read_exr"), (".npz", "_read_npz")])
+@pytest.mark.parametrize("error", [TypeError, AttributeError, KeyError, IndexError])
+def test_a_bug_in_the_reader_is_not_reported_as_a_bad_file(tmp_path, monkeypatch, suffix, reader, error):
+    """Only what a bad file raises becomes InputError; a programming error propagates as itself."""
+    path = tmp_path / f"t{suffix}"
+    random_table().save(path)
+
+    def broken(_path):
+        raise error("a bug in the reader")
+
+    monkeypatch.setattr(tables, reader, broken)
+    with pytest.raises(error, match="a bug in the reader"):
+        LTCTable.load(path)
+
+
+def test_a_bad_file_keeps_the_decoders_error_as_its_cause(tmp_path):
+    path = tmp_path / "cut.npz"
+    random_table().save(path)
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(InputError) as info:
+        LTCTable.load(path)
+    assert isinstance(info.value.__cause__, tables.NPZ_ERRORS)
