@@ -35,6 +35,22 @@ def mean_maps(train_maps: torch.Tensor) -> torch.Tensor:
     return decode_svbrdf(encoded[:, None, None])[:, 0, 0]
 
 
+def best_constant_material(maps: torch.Tensor) -> torch.Tensor:
+    """The single constant SVBRDF ``[10]`` that minimises ``map_rmse(constant, maps)["average"]``
+    over a set ``maps [N, 10, H, W]`` (the figure an outside set's scores are judged against).
+
+    ``map_rmse`` pools each map's squared error over the whole batch and its channels, and the
+    average is a sum of one term per map, each depending on that map's channels only; so each map
+    is minimised on its own, and the square root is monotone. For diffuse, roughness and
+    specular the encoded channels are free in [0, 1], and the pooled squared error is least at the
+    per-channel mean of the encoded maps. The encoded normal ``n * 0.5 + 0.5`` of a unit normal lies
+    on the sphere of radius 1/2 about (1/2, 1/2, 1/2); the point of a sphere nearest to the mean
+    (which minimises the pooled squared error up to a constant) is the radial projection of the
+    mean, i.e. the mean decoded and renormalised. Both are what :func:`mean_maps` computes, here
+    of the set itself rather than of training materials."""
+    return mean_maps(maps)
+
+
 def predict_mean_maps(mean: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
     """``mean [10]`` broadcast to the shape of the SVBRDF batch ``like [B, 10, H, W]``."""
     return mean[None, :, None, None].expand_as(like).contiguous()
