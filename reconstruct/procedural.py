@@ -18,6 +18,26 @@ A material is built in three steps, all drawn from one ``numpy.random.Generator`
 3. normals from the height field at a random bump strength (from nearly flat to steep),
    plus scratch grooves and flake tilts.
 
+These are the *classic* families, the v1 generator. ``generate(seed, size, families="v2")`` widens
+it with what artist-made SVBRDFs have and v1 lacks (``FAMILIES``, mixed by ``FAMILY_MIXES``):
+
+- ``partial_metal``: a base colour under metalness ``m`` strictly inside (0, 1), constant or varying
+  between two levels, ``diffuse = base (1 - m)``, ``specular = lerp(0.04, base, m)``
+  (:func:`metalness_albedos`), over the classic structures;
+- ``coated``: a coloured diffuse under a grey or tinted specular coating, k_s in [0.02, 0.6], over
+  the classic structures;
+- ``smooth``: slow variation only, colour and roughness gradients below ``SMOOTH_FMAX`` cycles per
+  sample width and gentle bumps, under any layer model;
+- ``mix``: two distinct materials (any layer models) through a mask from a structure or from noise,
+  with a sharp or a smooth boundary.
+
+``v2`` draws ``classic`` 40 % of the time and each new family 15 %; a ``classic`` draw is the v1
+material of the same seed, bitwise (the family is drawn from its own stream, :func:`draw_family`),
+so the held-out seeds of ``test_seeds`` give the same classic materials under both versions and a
+benchmark can report the two side by side, per family (``generate_with_info``'s ``"family"``).
+The default stays ``"v1"`` so that every existing figure and the shipped model's training data
+keep their materials; training should ask for ``"v2"``.
+
 Draws whose length depends on the map size come from child generators (``_fork``), so a seed
 gives the same recipe (kind, colours, roughness, bump strength, mixture) at every size; only the
 noise realisations change with the size.
@@ -37,7 +57,7 @@ from __future__ import annotations
 import colorsys
 import functools
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 
 import cv2
 import numpy as np
@@ -76,6 +96,38 @@ MIX_CAVITY_PROBABILITY = 0.1  # second layer (dirt, oxide) in the cavities of th
 MIX_SCRATCH_PROBABILITY = 0.1  # scratches through a coat exposing the layer beneath
 STRUCTURE_MASK_PROBABILITY = 0.8  # use the structure's own mask (grout, threads...) when it has one
 SCRATCH_OVERLAY_PROBABILITY = 0.2  # extra scratches on top of any structure
+
+# --- families: generator versions --------------------------------------------------------------
+# "classic" is the v1 generator (the eleven structures with dielectric and metal layers); the others
+# add what artist-made SVBRDFs have and it lacks (issue 15, item 3).
+FAMILIES = ("classic", "partial_metal", "coated", "smooth", "mix")
+FAMILY_MIXES = {
+    "v1": {"classic": 1.0},
+    # The sharp structures keep the largest share; the four new families split the rest evenly.
+    "v2": {"classic": 0.4, "partial_metal": 0.15, "coated": 0.15, "smooth": 0.15, "mix": 0.15},
+}
+# v1 stays the default so that held-out figures, the shipped model's training data and every
+# caller that names no mix keep their materials bitwise; training should ask for "v2".
+DEFAULT_FAMILIES = "v1"
+FAMILY_STREAM = 0x7632  # second word of the family draw's seed sequence [seed, FAMILY_STREAM]
+METALNESS_DIELECTRIC_F0 = 0.04  # the metalness workflow's F0 at m = 0
+METALNESS_MIN = 0.05  # partial metalness stays strictly inside (0, 1): the ends are classic layers
+METALNESS_MAX = 0.95
+METALNESS_SPAN_MIN = 0.2  # a spatially varying metalness spans at least this much
+METALNESS_CONSTANT_PROBABILITY = 0.4  # else m varies between two levels over the map
+COAT_F0_MIN = 0.02  # grey or tinted coatings, from a dielectric's F0 to a glossy coat's
+COAT_F0_MAX = 0.6
+COAT_TINT_PROBABILITY = 0.4
+COLOURED_SATURATION_MIN = 0.25  # sRGB HSV saturation of the "coloured" palette
+SMOOTH_FMAX = 3.0  # cycles per sample width: the smooth family's colour and roughness fields
+SMOOTH_SLOPE_MAX = 0.15  # RMS slope of the smooth family's gentle bumps
+SMOOTH_FINISHES = {"dielectric": 0.3, "coated": 0.35, "partial_metal": 0.25, "metal": 0.1}
+MIX_FINISHES = {"dielectric": 0.3, "coated": 0.3, "partial_metal": 0.25, "metal": 0.15}
+MIX_COVERAGE = 0.25  # each of the two materials covers at least this share of the map
+MIX_CONTRAST_MIN = 0.15  # the two materials differ by this much in some albedo channel or roughness
+MIX_REDRAWS = 20
+MIX_EDGE_MAX = 0.12  # a smooth boundary's half-width, in quantiles of the mask's pattern
+MIX_TIE_NOISE = 0.05  # breaks the plateaus of a structure's tone (tiles, studs) before thresholding
 
 # Linear F0 of common metals (Hoffman, "Physics and Math of Shading", RTR 4th ed. table 9.2).
 METAL_F0_PRESETS = (
@@ -695,6 +747,10 @@ def _palette(rng: np.random.Generator, style: str) -> tuple[Array, Array]:
     elif style == "dark":
         h, s, v = rng.uniform(0, 1), rng.uniform(0.0, 0.4), rng.uniform(0.05, 0.25)
         c0 = c1 = _hsv(h, s, v)
+    elif style == "coloured":  # clearly coloured (paints, plastics, dyed coats), never grey
+        h, s, v = rng.uniform(0, 1), rng.uniform(COLOURED_SATURATION_MIN, 0.9), rng.uniform(0.2, DIFFUSE_VALUE_MAX)
+        c0 = _hsv(h, s, v)
+        c1 = _hsv(h + rng.normal(0, 0.03), s * rng.uniform(0.8, 1.1), v * rng.uniform(0.6, 1.1))
     else:
         h = rng.uniform(0, 1)
         s = 0.9 * rng.beta(1.2, 2.0)  # mostly muted colours, some saturated
@@ -760,16 +816,25 @@ def _sample_layer(rng: np.random.Generator, metal_prob: float, palette: str, rou
     }
 
 
+def _colour_map(layer: dict, tone: Array, cavity: Array) -> Array:
+    """[3, H, W]: the layer's colour pair blended by ``tone``, darkened in the cavities."""
+    diffuse = layer["c0"][:, None, None] + (layer["c1"] - layer["c0"])[:, None, None] * tone[None]
+    return diffuse * (1.0 - layer["ao"] * cavity)[None]
+
+
+def _roughness_map(layer: dict, tone: Array, rnoise: Array, cavity: Array) -> Array:
+    """[H, W]: the layer's roughness level varied by its own noise and the tone (worn/dirty parts
+    are rougher or smoother). Zero-mean variation so the drawn level stays the map's typical value."""
+    vary = rnoise + 0.5 * (tone - tone.mean()) + 0.5 * (cavity - cavity.mean())
+    rough = layer["rough"] + layer["rough_var"] * vary
+    return np.clip(rough, ROUGHNESS_MIN, ROUGHNESS_MAX)
+
+
 def _layer_maps(layer: dict, tone: Array, rnoise: Array, cavity: Array) -> tuple[Array, Array, Array]:
     """Diffuse [3,H,W], roughness [H,W], specular [3,H,W] of one layer over the whole map."""
     t = tone[None]
-    diffuse = layer["c0"][:, None, None] + (layer["c1"] - layer["c0"])[:, None, None] * t
-    diffuse = diffuse * (1.0 - layer["ao"] * cavity)[None]
-    # Roughness follows its own noise and the tone (worn/dirty parts are rougher or smoother).
-    # Zero-mean variation so the drawn base level stays the map's typical value.
-    vary = rnoise + 0.5 * (tone - tone.mean()) + 0.5 * (cavity - cavity.mean())
-    rough = layer["rough"] + layer["rough_var"] * vary
-    rough = np.clip(rough, ROUGHNESS_MIN, ROUGHNESS_MAX)
+    diffuse = _colour_map(layer, tone, cavity)
+    rough = _roughness_map(layer, tone, rnoise, cavity)
     spec = layer["f0"][:, None, None]
     if layer["metal"]:  # metals: the specular colour carries the texture, slightly
         spec = spec * (1.0 - 0.25 * layer["tone_noise"] * (1.0 - t))
@@ -777,28 +842,80 @@ def _layer_maps(layer: dict, tone: Array, rnoise: Array, cavity: Array) -> tuple
     return diffuse, rough, spec
 
 
-# --- the generator -----------------------------------------------------------------------------
-def generate_with_info(seed: int, size: int) -> tuple[torch.Tensor, dict]:
-    """:func:`generate` and a dict describing what was drawn (kind, variant, mixture, metals,
-    bump slope), for tests, statistics and debugging."""
-    seed = int(seed)
-    size = int(size)
-    if size < 8:
-        raise ValueError(f"size {size} too small (at least 8)")
-    if seed < 0:
-        raise ValueError(f"seed {seed} is negative")
-    rng = np.random.default_rng(seed)
+# --- shared steps of every family --------------------------------------------------------------
+def _shared_noise(rng: np.random.Generator, size: int) -> tuple[Array, Array]:
+    """Colour and roughness noise shared by a material's layers: low-frequency blotches plus grain."""
+    tone_noise = _fbm(rng, size, rng.uniform(2.0, 3.5), 1.0, rng.uniform(8.0, max(8.0, size / 2)))
+    rnoise = _fbm(rng, size, rng.uniform(1.5, 3.5), 1.0, rng.uniform(6.0, max(6.0, size / 2)))
+    return tone_noise, rnoise
+
+
+def _cavity(height: Array) -> tuple[Array, Array]:
+    """The standardised height and its cavities (0 on the upper half, up to 1 two deviations down)."""
+    hn = _standardise(height)
+    return hn, np.clip(-hn, 0.0, 2.0) * 0.5
+
+
+def _draw_slope(rng: np.random.Generator) -> float:
+    """RMS slope of the main height field: sometimes nearly flat, else from gentle to steep."""
+    if rng.random() < FLAT_PROBABILITY:
+        return rng.uniform(0.0, FLAT_SLOPE_MAX)
+    return _log_uniform(rng, SLOPE_MIN, SLOPE_MAX)
+
+
+def _normal_map(
+    rng: np.random.Generator,
+    size: int,
+    height: Array,
+    slope: float,
+    scratches: Array | None,
+    tilt: Array | None,
+    overlay: bool = True,
+) -> tuple[Array, Array | None]:
+    """Normals ``[3, H, W]`` of ``height`` scaled to RMS ``slope``, plus scratch grooves (the
+    structure's, or with ``overlay`` sometimes drawn on top) and facet tilts; slopes capped at
+    ``MAX_SLOPE``. Returns the normals and the scratch field used (or None)."""
+    sx, sy = _slopes(height)
+    scale = np.float32(slope / max(_rms(sx, sy), 1e-12))
+    sx, sy = sx * scale, sy * scale
+    if overlay and scratches is None and rng.random() < SCRATCH_OVERLAY_PROBABILITY:
+        scratches = _scratch_field(rng, size, int(rng.integers(10, 150)))
+    if scratches is not None:
+        depth = np.float32(_log_uniform(rng, 0.3, 2.0) / size)  # ~ slope 0.3..2 across a groove
+        gx, gy = _slopes(-depth * scratches)
+        sx, sy = sx + gx, sy + gy
+    if tilt is not None:
+        sx, sy = sx + tilt[0], sy + tilt[1]
+    mag = np.sqrt(sx * sx + sy * sy)
+    cap = np.minimum(1.0, MAX_SLOPE / np.maximum(mag, 1e-12)).astype(np.float32)
+    return _normals_from_slopes(sx * cap, sy * cap), scratches
+
+
+def _assemble(normal: Array, diffuse: Array, rough: Array, spec: Array) -> torch.Tensor:
+    out = np.concatenate([
+        normal,
+        np.clip(diffuse, 0.0, 1.0),
+        np.clip(rough, ROUGHNESS_MIN, ROUGHNESS_MAX)[None],
+        np.clip(spec, 0.0, 1.0),
+    ]).astype(np.float32)
+    return torch.from_numpy(np.ascontiguousarray(out))
+
+
+def _draw_structure(rng: np.random.Generator, size: int) -> tuple[str, dict]:
     kind = KINDS[int(rng.choice(len(KINDS), p=_KIND_P))]
-    st = _STRUCTURES[kind][0](rng, size)
+    return kind, _STRUCTURES[kind][0](rng, size)
+
+
+# --- the classic families (generator v1) -----------------------------------------------------
+def _classic(seed: int, size: int) -> tuple[torch.Tensor, dict]:
+    """The v1 generator: one of the eleven structures, one or two layers (dielectric or metal)."""
+    rng = np.random.default_rng(seed)
+    kind, st = _draw_structure(rng, size)
     height = st["height"].astype(np.float32)
     tone = st["tone"].astype(np.float32)
     rough_range = st.get("rough_range", (ROUGHNESS_MIN, ROUGHNESS_MAX))
-
-    # Colour and roughness noise shared by the layers: low-frequency blotches plus grain.
-    tone_noise = _fbm(rng, size, rng.uniform(2.0, 3.5), 1.0, rng.uniform(8.0, max(8.0, size / 2)))
-    rnoise = _fbm(rng, size, rng.uniform(1.5, 3.5), 1.0, rng.uniform(6.0, max(6.0, size / 2)))
-    hn = _standardise(height)
-    cavity = np.clip(-hn, 0.0, 2.0) * 0.5
+    tone_noise, rnoise = _shared_noise(rng, size)
+    hn, cavity = _cavity(height)
 
     metal_prob = st.get("metal_prob", METAL_PROBABILITY)
     layer_a = _sample_layer(rng, metal_prob, st.get("palette", "any"), rough_range)
@@ -835,35 +952,11 @@ def generate_with_info(seed: int, size: int) -> tuple[torch.Tensor, dict]:
         rough = rough + (r_b - rough) * m
         spec = spec + (s_b - spec) * m[None]
 
-    # Normals: main height field at a random RMS slope, then scratches and facet tilts.
-    if rng.random() < FLAT_PROBABILITY:
-        slope = rng.uniform(0.0, FLAT_SLOPE_MAX)
-    else:
-        slope = _log_uniform(rng, SLOPE_MIN, SLOPE_MAX)
-    slope *= st.get("slope_scale", 1.0)
-    sx, sy = _slopes(height)
-    scale = np.float32(slope / max(_rms(sx, sy), 1e-12))
-    sx, sy = sx * scale, sy * scale
-    if scratches is None and rng.random() < SCRATCH_OVERLAY_PROBABILITY:
-        scratches = _scratch_field(rng, size, int(rng.integers(10, 150)))
-    if scratches is not None:
-        depth = np.float32(_log_uniform(rng, 0.3, 2.0) / size)  # ~ slope 0.3..2 across a groove
-        gx, gy = _slopes(-depth * scratches)
-        sx, sy = sx + gx, sy + gy
-    if "tilt" in st:
-        sx, sy = sx + st["tilt"][0], sy + st["tilt"][1]
-    mag = np.sqrt(sx * sx + sy * sy)
-    cap = np.minimum(1.0, MAX_SLOPE / np.maximum(mag, 1e-12)).astype(np.float32)
-    normal = _normals_from_slopes(sx * cap, sy * cap)
-
-    out = np.concatenate([
-        normal,
-        np.clip(diffuse, 0.0, 1.0),
-        np.clip(rough, ROUGHNESS_MIN, ROUGHNESS_MAX)[None],
-        np.clip(spec, 0.0, 1.0),
-    ]).astype(np.float32)
+    slope = _draw_slope(rng) * st.get("slope_scale", 1.0)
+    normal, scratches = _normal_map(rng, size, height, slope, scratches, st.get("tilt"))
     info = {
         "seed": seed,
+        "family": "classic",
         "kind": kind,
         "variant": st.get("variant", kind),
         "mixture": mixture,
@@ -872,28 +965,351 @@ def generate_with_info(seed: int, size: int) -> tuple[torch.Tensor, dict]:
         "slope": float(slope),
         "scratches": scratches is not None,
     }
-    return torch.from_numpy(np.ascontiguousarray(out)), info
+    return _assemble(normal, diffuse, rough, spec), info
 
 
-def generate(seed: int, size: int) -> torch.Tensor:
+# --- the widened families (generator v2) -----------------------------------------------------
+def metalness_albedos(base: Array, metalness: Array | float) -> tuple[Array, Array]:
+    """The metalness workflow of artist data: ``diffuse = base (1 - m)`` and
+    ``specular = lerp(METALNESS_DIELECTRIC_F0, base, m)``, for ``base [3, H, W]`` (linear RGB)
+    and ``m`` a number or ``[H, W]`` in [0, 1]."""
+    m = np.asarray(metalness, np.float32)
+    m = m[None] if m.ndim == 2 else m
+    base = np.asarray(base, np.float32)
+    return base * (1.0 - m), METALNESS_DIELECTRIC_F0 + (base - METALNESS_DIELECTRIC_F0) * m
+
+
+def _smooth_field(rng: np.random.Generator, size: int) -> Array:
+    """A slowly varying field in [0, 1]: a linear ramp in a random direction plus noise below
+    ``SMOOTH_FMAX`` cycles per sample width."""
+    a, _ = _rotated(size, rng.uniform(0.0, 2.0 * math.pi))
+    ramp = rng.uniform(0.0, 1.0)
+    noise = _fbm(rng, size, rng.uniform(3.0, 4.5), 1.0, rng.uniform(1.0, SMOOTH_FMAX))
+    return _unit(ramp * _standardise(a) + (1.0 - ramp) * noise)
+
+
+def _sample_coat(rng: np.random.Generator, palette: str, rough_range) -> dict:
+    """A coloured diffuse under a grey or tinted specular coating, k_s in [COAT_F0_MIN, COAT_F0_MAX]
+    (varnish, lacquer, glazes, satin and glossy paints, coated plastics)."""
+    c0, c1 = _palette(rng, palette)
+    tinted = bool(rng.random() < COAT_TINT_PROBABILITY)
+    if tinted:  # tinted clear coats, pearlescent and candy paints
+        # The level keeps a margin to the bounds so that clipping leaves the tint visible.
+        level = _log_uniform(rng, COAT_F0_MIN * 1.5, COAT_F0_MAX / 1.5)
+        tint = np.asarray(_hsv(rng.uniform(0, 1), rng.uniform(0.15, 0.6), 1.0), np.float32)
+        f0 = np.clip(level * tint / tint.mean(), COAT_F0_MIN, COAT_F0_MAX)
+    else:
+        f0 = np.full(3, _log_uniform(rng, COAT_F0_MIN, COAT_F0_MAX), np.float32)
+    return {
+        "model": "coated",
+        "metal": False,
+        "tinted": tinted,
+        "f0": f0.astype(np.float32),
+        "f0_var": 0.0 if rng.random() < 0.6 else rng.uniform(0.1, 0.5),  # wear of the coat
+        "c0": np.asarray(c0, np.float32),
+        "c1": np.asarray(c1, np.float32),
+        "rough": _sample_roughness(rng, *rough_range),
+        "rough_var": 0.0 if rng.random() < 0.3 else _log_uniform(rng, 0.03, 0.3),
+        "ao": rng.uniform(0.0, 0.6),
+        "tone_noise": rng.uniform(0.0, 0.4),
+    }
+
+
+def _sample_partial_metal(rng: np.random.Generator, palette: str, rough_range) -> dict:
+    """A base colour under metalness ``m`` strictly inside (0, 1): a constant per material or a
+    field between two levels (worn metal, metallic paint, dusty or oxidised metal)."""
+    if rng.random() < 0.5:  # a metal's colour as base (tarnished towards darker)
+        c0 = _metal_f0(rng)
+        c1 = (c0 * rng.uniform(0.5, 1.0)).astype(np.float32)
+    else:
+        c0, c1 = _palette(rng, palette)
+    if rng.random() < METALNESS_CONSTANT_PROBABILITY:
+        lo = hi = rng.uniform(0.1, 0.9)
+    else:
+        lo = rng.uniform(METALNESS_MIN, METALNESS_MAX - METALNESS_SPAN_MIN)
+        hi = rng.uniform(lo + METALNESS_SPAN_MIN, METALNESS_MAX)
+    return {
+        "model": "partial_metal",
+        "metal": False,
+        "metalness": (float(lo), float(hi)),
+        "c0": np.asarray(c0, np.float32),
+        "c1": np.asarray(c1, np.float32),
+        "rough": _sample_roughness(rng, *rough_range),
+        "rough_var": 0.0 if rng.random() < 0.3 else _log_uniform(rng, 0.03, 0.3),
+        "ao": rng.uniform(0.0, 0.6),
+        "tone_noise": rng.uniform(0.0, 0.4),
+    }
+
+
+def _sample_finish(rng: np.random.Generator, model: str, palette: str, rough_range) -> dict:
+    """One layer of a widened material: ``dielectric`` or ``metal`` (the classic layers),
+    ``coated`` or ``partial_metal``."""
+    if model == "coated":
+        return _sample_coat(rng, palette, rough_range)
+    if model == "partial_metal":
+        return _sample_partial_metal(rng, palette, rough_range)
+    layer = _sample_layer(rng, 1.0 if model == "metal" else 0.0, palette, rough_range)
+    return {**layer, "model": model}
+
+
+def _finish_maps(
+    layer: dict, tone: Array, rnoise: Array, cavity: Array, field: Array
+) -> tuple[Array, Array, Array, Array | None]:
+    """Diffuse, roughness, specular and (for ``partial_metal``, else None) metalness of one layer;
+    ``field`` in [0, 1] places the metalness between its two levels and wears a coat."""
+    if layer["model"] in ("dielectric", "metal"):
+        return (*_layer_maps(layer, tone, rnoise, cavity), None)
+    rough = _roughness_map(layer, tone, rnoise, cavity)
+    colour = _colour_map(layer, tone, cavity)
+    if layer["model"] == "coated":
+        f0 = layer["f0"][:, None, None] * (1.0 - layer["f0_var"] * field)[None]
+        return colour, rough, np.clip(f0, COAT_F0_MIN, COAT_F0_MAX), None
+    lo, hi = layer["metalness"]
+    metalness = (lo + (hi - lo) * field).astype(np.float32)
+    diffuse, spec = metalness_albedos(colour, metalness)
+    return diffuse, rough, spec, metalness
+
+
+def _nominal(layer: dict) -> Array:
+    """A layer's typical (diffuse RGB, roughness, specular RGB), to tell two layers apart."""
+    colour = 0.5 * (layer["c0"] + layer["c1"])
+    if layer["model"] == "partial_metal":
+        diffuse, spec = metalness_albedos(colour[:, None, None], 0.5 * sum(layer["metalness"]))
+        diffuse, spec = diffuse[:, 0, 0], spec[:, 0, 0]
+    else:
+        diffuse, spec = colour, layer["f0"]
+    return np.concatenate([diffuse, [layer["rough"]], spec]).astype(np.float32)
+
+
+def _pick(rng: np.random.Generator, weights: dict[str, float]) -> str:
+    names = tuple(weights)
+    p = np.array([weights[n] for n in names], np.float64)
+    return names[int(rng.choice(len(names), p=p / p.sum()))]
+
+
+def _structured(rng: np.random.Generator, size: int, seed: int, family: str) -> tuple[torch.Tensor, dict, dict]:
+    """``coated`` or ``partial_metal``: the new layer models over the classic structures (their
+    relief, tone, scratches and facet tilts; their layer hints other than palette and roughness
+    range are not used). One layer, no second one: mixes are the ``mix`` family's."""
+    kind, st = _draw_structure(rng, size)
+    height = st["height"].astype(np.float32)
+    tone = st["tone"].astype(np.float32)
+    rough_range = st.get("rough_range", (ROUGHNESS_MIN, ROUGHNESS_MAX))
+    tone_noise, rnoise = _shared_noise(rng, size)
+    _, cavity = _cavity(height)
+    palette = st.get("palette", "any")
+    palette = palette if palette in ("wood", "leather", "brick") else "coloured"
+    layer = _sample_finish(rng, family, palette, rough_range)
+    tone_a = np.clip(tone + layer["tone_noise"] * 0.25 * tone_noise, 0.0, 1.0)
+    source = _pick(rng, {"tone": 1.0, "smooth": 1.0, "blotches": 1.0})  # what varies m or the coat
+    if source == "smooth":
+        field = _smooth_field(rng, size)
+    elif source == "blotches":
+        field = _unit(tone_noise)
+    else:
+        field = tone_a
+    diffuse, rough, spec, metalness = _finish_maps(layer, tone_a, rnoise, cavity, field)
+    slope = _draw_slope(rng) * st.get("slope_scale", 1.0)
+    normal, scratches = _normal_map(rng, size, height, slope, st.get("scratches"), st.get("tilt"))
+    info = {
+        "seed": seed,
+        "family": family,
+        "kind": kind,
+        "variant": st.get("variant", kind),
+        "mixture": None,
+        "finish_a": layer["model"],
+        "finish_b": None,
+        "field": source,
+        "slope": float(slope),
+        "scratches": scratches is not None,
+    }
+    return _assemble(normal, diffuse, rough, spec), info, {"metalness": metalness, "layer": layer}
+
+
+def _smooth(rng: np.random.Generator, size: int, seed: int) -> tuple[torch.Tensor, dict, dict]:
+    """Slow variation only: colour and roughness gradients below ``SMOOTH_FMAX`` cycles per width
+    and gentle bumps (RMS slope at most ``SMOOTH_SLOPE_MAX``), under any of the layer models."""
+    model = _pick(rng, SMOOTH_FINISHES)
+    layer = _sample_finish(rng, model, "any" if model in ("dielectric", "metal") else "coloured",
+                           (ROUGHNESS_MIN, ROUGHNESS_MAX))
+    tone = _smooth_field(rng, size)
+    rnoise = 2.0 * _smooth_field(rng, size) - 1.0
+    field = _smooth_field(rng, size)
+    height = _fbm(rng, size, rng.uniform(3.0, 4.5), 1.0, rng.uniform(1.0, 2.0 * SMOOTH_FMAX))
+    # No cavities (the colour follows the tone alone) and no scratches or tilts.
+    diffuse, rough, spec, metalness = _finish_maps(layer, tone, rnoise, np.zeros_like(tone), field)
+    flat = rng.random() < FLAT_PROBABILITY
+    slope = rng.uniform(0.0, FLAT_SLOPE_MAX) if flat else _log_uniform(rng, 0.005, SMOOTH_SLOPE_MAX)
+    normal, _ = _normal_map(rng, size, height, slope, None, None, overlay=False)
+    info = {
+        "seed": seed,
+        "family": "smooth",
+        "kind": "smooth",
+        "variant": model,
+        "mixture": None,
+        "finish_a": model,
+        "finish_b": None,
+        "field": "smooth",
+        "slope": float(slope),
+        "scratches": False,
+    }
+    return _assemble(normal, diffuse, rough, spec), info, {"metalness": metalness, "layer": layer}
+
+
+def _mix(rng: np.random.Generator, size: int, seed: int) -> tuple[torch.Tensor, dict, dict]:
+    """Two distinct materials (any layer models) through a mask from a structure's tone (sharp
+    boundaries) or from low-frequency noise (sharp or smooth ones), each material covering about
+    ``MIX_COVERAGE`` of the map or more."""
+    source = _pick(rng, {"noise": 0.5, "structure": 0.5})
+    if source == "structure":
+        kind, st = _draw_structure(rng, size)
+        height = st["height"].astype(np.float32)
+        tone = st["tone"].astype(np.float32)
+        pattern = _unit(tone) + MIX_TIE_NOISE * _fbm(rng, size, 3.0, 1.0, 8.0)
+        variant = st.get("variant", kind)
+    else:
+        kind = variant = "noise"
+        st = {}
+        pattern = _fbm(rng, size, rng.uniform(2.0, 3.5), 1.0, rng.uniform(3.0, 16.0))
+        relief = _fbm(rng, size, rng.uniform(2.0, 3.5), 1.0, rng.uniform(4.0, max(4.0, size / 4)))
+        height = None  # the step at the boundary is added once the mask is known
+        tone = None  # the colour follows the blotches
+    tone_noise, rnoise = _shared_noise(rng, size)
+    coverage = rng.uniform(MIX_COVERAGE, 1.0 - MIX_COVERAGE)  # of layer b
+    # A structure's edges are sharp whatever the threshold; noise boundaries may be either.
+    sharp = source == "structure" or bool(rng.random() < 0.4)
+    edge = rng.uniform(0.002, 0.01) if sharp else rng.uniform(0.05, MIX_EDGE_MAX)  # in quantiles of the pattern
+    # Threshold at quantiles so each region keeps its share whatever the pattern's distribution.
+    q = np.quantile(pattern, [max(0.0, 1.0 - coverage - edge), min(1.0, 1.0 - coverage + edge)])
+    lo, hi = float(q[0]), float(q[1])
+    mask = _smoothstep(lo, hi + 1e-6, pattern) if hi > lo else (pattern > lo).astype(np.float32)
+    if height is None:
+        step = rng.uniform(0.2, 2.0) * (1.0 if rng.random() < 0.7 else -1.0)  # b a layer on top, or inlaid
+        height = (relief + step * mask).astype(np.float32)
+    _, cavity = _cavity(height)
+    layer_a = _sample_finish(rng, _pick(rng, MIX_FINISHES), "any", (ROUGHNESS_MIN, ROUGHNESS_MAX))
+    for _ in range(MIX_REDRAWS):  # the second material must differ visibly from the first
+        layer_b = _sample_finish(rng, _pick(rng, MIX_FINISHES), "any", (ROUGHNESS_MIN, ROUGHNESS_MAX))
+        if np.abs(_nominal(layer_a) - _nominal(layer_b)).max() >= MIX_CONTRAST_MIN:
+            break
+    else:  # still alike: push b's roughness to the far end
+        layer_b["rough"] = GLOSSY_ROUGHNESS_MAX if layer_a["rough"] > 0.5 else MATTE_ROUGHNESS_MIN
+    field = _smooth_field(rng, size)
+    tone = _unit(tone_noise) if tone is None else tone
+    maps = []
+    for layer in (layer_a, layer_b):
+        t = np.clip(tone + layer["tone_noise"] * 0.25 * tone_noise, 0.0, 1.0)
+        maps.append(_finish_maps(layer, t, rnoise, cavity, field))
+    (d_a, r_a, s_a, m_a), (d_b, r_b, s_b, m_b) = maps
+    diffuse = d_a + (d_b - d_a) * mask[None]
+    rough = r_a + (r_b - r_a) * mask
+    spec = s_a + (s_b - s_a) * mask[None]
+    slope = _draw_slope(rng) * st.get("slope_scale", 1.0)
+    normal, scratches = _normal_map(rng, size, height, slope, st.get("scratches"), st.get("tilt"))
+    info = {
+        "seed": seed,
+        "family": "mix",
+        "kind": kind,
+        "variant": variant,
+        "mixture": "sharp" if sharp else "smooth",
+        "finish_a": layer_a["model"],
+        "finish_b": layer_b["model"],
+        "field": source,
+        "slope": float(slope),
+        "scratches": scratches is not None,
+    }
+    fields = {"mask": mask, "metalness": None, "metalness_b": None, "layer": layer_a, "layer_b": layer_b}
+    fields["metalness"], fields["metalness_b"] = m_a, m_b
+    return _assemble(normal, diffuse, rough, spec), info, fields
+
+
+# --- family mixes and the generator ----------------------------------------------------------
+_FAMILY_BUILDERS = {
+    "partial_metal": lambda rng, size, seed: _structured(rng, size, seed, "partial_metal"),
+    "coated": lambda rng, size, seed: _structured(rng, size, seed, "coated"),
+    "smooth": _smooth,
+    "mix": _mix,
+}
+
+
+def family_mix(families: str | Mapping[str, float]) -> dict[str, float]:
+    """The proportions of each family in ``FAMILIES`` order (summing to 1) for a named generator
+    version (``"v1"``, ``"v2"``, see ``FAMILY_MIXES``) or a mapping of family names to weights."""
+    if isinstance(families, str):
+        if families not in FAMILY_MIXES:
+            raise ValueError(f"families {families!r}: expected one of {sorted(FAMILY_MIXES)} or a mapping")
+        families = FAMILY_MIXES[families]
+    unknown = set(families) - set(FAMILIES)
+    if unknown:
+        raise ValueError(f"families: unknown {sorted(unknown)}; expected some of {list(FAMILIES)}")
+    weights = [float(families.get(name, 0.0)) for name in FAMILIES]
+    if not all(math.isfinite(w) and w >= 0.0 for w in weights) or sum(weights) <= 0.0:
+        raise ValueError(f"families: weights must be finite, non-negative and not all zero, got {dict(families)}")
+    total = sum(weights)
+    return {name: w / total for name, w in zip(FAMILIES, weights, strict=True)}
+
+
+def draw_family(seed: int, families: str | Mapping[str, float] = DEFAULT_FAMILIES) -> str:
+    """The family of material ``seed`` under ``families``, without generating it.
+
+    Drawn from its own stream (``[seed, FAMILY_STREAM]``) so that a ``classic`` draw is the v1
+    material of the same seed, bitwise, whichever mix picked it.
+    """
+    mix = family_mix(families)
+    if mix["classic"] == 1.0:
+        return "classic"
+    return _pick(np.random.default_rng([int(seed), FAMILY_STREAM]), mix)
+
+
+def _generate(seed: int, size: int, families: str | Mapping[str, float]) -> tuple[torch.Tensor, dict, dict]:
+    """The material, its description and (new families) the fields behind it, for the tests."""
+    seed = int(seed)
+    size = int(size)
+    if size < 8:
+        raise ValueError(f"size {size} too small (at least 8)")
+    if seed < 0:
+        raise ValueError(f"seed {seed} is negative")
+    family = draw_family(seed, families)
+    if family == "classic":
+        return (*_classic(seed, size), {})
+    rng = np.random.default_rng([seed, FAMILY_STREAM])
+    _pick(rng, family_mix(families))  # the family draw, repeated to continue the same stream
+    return _FAMILY_BUILDERS[family](rng, size, seed)
+
+
+def generate_with_info(
+    seed: int, size: int, families: str | Mapping[str, float] = DEFAULT_FAMILIES
+) -> tuple[torch.Tensor, dict]:
+    """:func:`generate` and a dict describing what was drawn (family, structure kind, variant,
+    mixture, layers, bump slope), for tests, per-family statistics and debugging. The dict depends
+    on the seed and ``families`` only, not on the size."""
+    out, info, _ = _generate(seed, size, families)
+    return out, info
+
+
+def generate(seed: int, size: int, families: str | Mapping[str, float] = DEFAULT_FAMILIES) -> torch.Tensor:
     """The procedural material of ``seed`` as a ``[10, size, size]`` float32 SVBRDF tensor.
 
-    Deterministic: the same ``(seed, size)`` gives bitwise the same tensor. Training uses
-    ``train_seed(i)``, evaluation ``test_seeds(n)``.
+    Deterministic: the same ``(seed, size, families)`` gives bitwise the same tensor. ``families``
+    is a generator version (``"v1"``, the default: the classic families; ``"v2"``: widened) or a
+    mapping of ``FAMILIES`` to weights. Training uses ``train_seed(i)``, evaluation ``test_seeds(n)``.
     """
-    return generate_with_info(seed, size)[0]
+    return _generate(seed, size, families)[0]
 
 
-def generate_batch(seeds: Sequence[int], size: int) -> torch.Tensor:
+def generate_batch(
+    seeds: Sequence[int], size: int, families: str | Mapping[str, float] = DEFAULT_FAMILIES
+) -> torch.Tensor:
     """``[B, 10, size, size]``: :func:`generate` for each seed."""
     seeds = list(seeds)
     if not seeds:
         return torch.empty((0, 10, int(size), int(size)), dtype=torch.float32)
-    return torch.stack([generate(s, size) for s in seeds])
+    return torch.stack([generate(s, size, families) for s in seeds])
 
 
 class ProceduralDataset(torch.utils.data.IterableDataset):
-    """Training materials ``generate(train_seed(seed_offset + i), size)`` for ``i = 0, 1, ...``.
+    """Training materials ``generate(train_seed(seed_offset + i), size, families)`` for
+    ``i = 0, 1, ...``.
 
     ``length=None`` iterates forever. Indexing (``dataset[i]``) gives the same material as
     iteration, so a material depends only on its index. With several DataLoader workers the
@@ -901,15 +1317,23 @@ class ProceduralDataset(torch.utils.data.IterableDataset):
     material appears once per pass.
     """
 
-    def __init__(self, size: int, length: int | None = None, seed_offset: int = 0) -> None:
+    def __init__(
+        self,
+        size: int,
+        length: int | None = None,
+        seed_offset: int = 0,
+        families: str | Mapping[str, float] = DEFAULT_FAMILIES,
+    ) -> None:
         super().__init__()
         if length is not None and length < 0:
             raise ValueError(f"length {length} is negative")
         if not 0 <= seed_offset < TRAIN_SEED_LIMIT:
             raise ValueError(f"seed_offset {seed_offset} outside [0, {TRAIN_SEED_LIMIT})")
+        family_mix(families)  # refuse a bad mix here, not in a worker
         self.size = int(size)
         self.length = None if length is None else int(length)
         self.seed_offset = int(seed_offset)
+        self.families = families
 
     def __len__(self) -> int:
         if self.length is None:
@@ -919,7 +1343,7 @@ class ProceduralDataset(torch.utils.data.IterableDataset):
     def __getitem__(self, index: int) -> torch.Tensor:
         if self.length is not None and not 0 <= index < self.length:
             raise IndexError(f"index {index} outside [0, {self.length})")
-        return generate(train_seed(self.seed_offset + int(index)), self.size)
+        return generate(train_seed(self.seed_offset + int(index)), self.size, self.families)
 
     def __iter__(self) -> Iterator[torch.Tensor]:
         info = torch.utils.data.get_worker_info()
