@@ -6,8 +6,12 @@ tensors, numbers, strings, lists and dicts only, so loading a file never runs co
 
 from __future__ import annotations
 
+import copy
 import importlib.resources
+import inspect
 import os
+import pickle
+import zipfile
 from pathlib import Path
 
 import torch
@@ -23,16 +27,33 @@ CHECKPOINT_FORMAT = "svbrdf-train/1"
 DEFAULT_MODEL = "model.pt"
 
 
+# What torch.load(weights_only=True) raises on a damaged file, found by feeding it truncated and
+# overwritten model files: miniz's RuntimeError for a broken archive, and from a damaged pickle
+# inside it the refusals of the weights-only unpickler and whatever its half-read records make the
+# rebuild raise. The call is the only code inside the try: an error of ours is never among them.
+TORCH_LOAD_ERRORS = (OSError, EOFError, RuntimeError, ValueError, pickle.UnpicklingError, KeyError, IndexError,
+                     AttributeError, TypeError, AssertionError)
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception's message on one line (torch's span several), at most 200 characters."""
+    text = " ".join(str(exc).split())
+    return (text[:197] + "...") if len(text) > 200 else text or type(exc).__name__
+
+
 def safe_load(path: str | os.PathLike, expected_format: str) -> dict:
-    """``torch.load(weights_only=True)`` with every failure turned into one-line InputError."""
+    """``torch.load(weights_only=True)`` of a file :func:`safe_save` wrote; a bad file (missing,
+    not a torch zip archive, damaged, another format) raises one-line InputError naming it."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive; a cut one has no directory
+        raise InputError(f"{path}: not a readable {expected_format} file (not a torch zip archive: "
+                         "truncated, or another kind of file)")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # pickle errors, zip errors, refused globals: all a bad file
-        detail = str(exc).strip().splitlines()[0][:160] if str(exc).strip() else type(exc).__name__
-        raise InputError(f"{path}: not a readable {expected_format} file ({detail})") from None
+    except TORCH_LOAD_ERRORS as exc:
+        raise InputError(f"{path}: not a readable {expected_format} file ({_one_line(exc)})") from exc
     if not isinstance(data, dict) or data.get("format") != expected_format:
         found = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise InputError(f"{path}: not a {expected_format} file (format {found!r})")
@@ -48,7 +69,9 @@ class ReconstructionModel:
     """``predict(image) -> svbrdf`` with the light ``pattern`` and the ``setup`` it was trained for."""
 
     def __init__(self, net: SVBRDFNet, pattern: torch.Tensor, setup: CaptureSetup, info: dict | None = None):
-        self.net = net.eval()
+        """``net`` is copied: the model predicts with its own copy in eval mode and leaves the
+        caller's network (its mode, its weights) as it was."""
+        self.net = copy.deepcopy(net).eval()
         self.pattern = pattern
         self.setup = setup
         self.info = info or {}
@@ -87,17 +110,81 @@ class ReconstructionModel:
 
     @classmethod
     def from_dict(cls, data: dict, path: str | os.PathLike = "<model>") -> ReconstructionModel:
+        """The model of a :meth:`to_dict` dict; InputError naming ``path`` when an entry is missing,
+        of the wrong type or inconsistent (the entries' types are checked first, so only the
+        value checks of the constructors are caught and an error of the code propagates)."""
+        def bad(what: str) -> InputError:
+            return InputError(f"{path}: model file is incomplete or inconsistent ({what})")
+
+        def entry(key: str, kind: type, what: str):
+            if key not in data:
+                raise bad(f"no {key!r}")
+            if not isinstance(data[key], kind):
+                raise bad(f"{key!r} is {type(data[key]).__name__}, expected {what}")
+            return data[key]
+
+        config = entry("net_config", dict, "a dict")
+        for key, value in config.items():
+            if key not in _NET_ARGUMENTS:
+                raise bad(f"unknown net_config entry {key!r}")
+            if not _has_type(value, _NET_ARGUMENTS[key]):
+                raise bad(f"net_config {key!r} = {value!r} is not {_type_name(_NET_ARGUMENTS[key])}")
+        state = entry("net", dict, "a dict of tensors")
+        if not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
+            raise bad("'net' is not a dict of named tensors")
+        pattern = entry("pattern", torch.Tensor, "a tensor")
+        if pattern.dim() != 3 or pattern.shape[0] != 3:
+            raise InputError(f"{path}: model file has no [3, H, W] pattern (found {list(pattern.shape)})")
+        setup_dict = entry("setup", dict, "a dict")
+        for key, like in _SETUP_TYPES.items():
+            if key not in setup_dict:
+                if key in _SETUP_REQUIRED:
+                    raise bad(f"setup has no {key!r}")
+            elif not _has_type(setup_dict[key], like):
+                raise bad(f"setup {key!r} = {setup_dict[key]!r} is not {_type_name(like)}")
+        info = data.get("info", {})
+        if not isinstance(info, dict):
+            raise bad(f"'info' is {type(info).__name__}, expected a dict")
+        try:  # the types are right: what is left are the constructors' checks of the values
+            net = SVBRDFNet(**config)
+            setup = CaptureSetup.from_dict(setup_dict)
+        except (ValueError, RuntimeError) as exc:  # RuntimeError: torch refusing a layer's size
+            raise bad(_one_line(exc)) from exc
         try:
-            net = SVBRDFNet(**data["net_config"])
-            net.load_state_dict(data["net"])
-            pattern = data["pattern"]
-            setup = CaptureSetup.from_dict(data["setup"])
-        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-            detail = str(exc).strip().splitlines()[0][:160]
-            raise InputError(f"{path}: model file is incomplete or inconsistent ({detail})") from None
-        if not isinstance(pattern, torch.Tensor) or pattern.dim() != 3 or pattern.shape[0] != 3:
-            raise InputError(f"{path}: model file has no [3, H, W] pattern")
-        return cls(net, pattern.float(), setup, data.get("info", {}))
+            net.load_state_dict(state)
+        except RuntimeError as exc:  # missing or unexpected weights, other shapes
+            raise bad(_one_line(exc)) from exc
+        return cls(net, pattern.float(), setup, info)
+
+
+# The constructor arguments a model file may carry, by their defaults (which give their types).
+_NET_ARGUMENTS = {name: p.default for name, p in inspect.signature(SVBRDFNet).parameters.items()}
+# A setup's entries (CaptureSetup.to_dict), by a value of their type, and those it must have.
+_SETUP_TYPES = {"l": 1.0, "h": 1.0, "delta": 1.0, "s": 1.0, "intensity": 1.0, "light_shift": (0.0,),
+                "light_tilt": (0.0,)}
+_SETUP_REQUIRED = ("l", "h", "delta", "s")
+
+
+def _has_type(value: object, like: object) -> bool:
+    """Whether a file's ``value`` has the type of the default ``like``: bool, int (not bool), a
+    number, a string, or a list of those (tuples come back from torch.load as lists)."""
+    if isinstance(like, bool):
+        return isinstance(value, bool)
+    if isinstance(like, int):
+        return isinstance(value, int) and not isinstance(value, bool)
+    if isinstance(like, float):
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if isinstance(like, str):
+        return isinstance(value, str)
+    if isinstance(like, (list, tuple)):
+        return isinstance(value, (list, tuple)) and all(_has_type(v, like[0] if like else 0) for v in value)
+    raise TypeError(f"no type check for defaults like {like!r}")
+
+
+def _type_name(like: object) -> str:
+    if isinstance(like, (list, tuple)):
+        return f"a list of {_type_name(like[0] if like else 0)}s"
+    return {bool: "a bool", int: "an integer", str: "a string"}.get(type(like), "a number")
 
 
 def default_model_path() -> Path:
