@@ -50,13 +50,27 @@ def test_a_few_steps_write_everything_and_learn_the_pattern(tmp_path):
     assert set(training.timing_split(trainer)) == {"data", "render", "network", "critic"}
 
 
+def read_csv(path: Path) -> list[list[str]]:
+    with open(path, newline="") as f:
+        return list(csv.reader(f))
+
+
 def test_resume_repeats_the_uninterrupted_run(tmp_path):
     straight, resumed = tmp_path / "straight", tmp_path / "resumed"
     a = training.train(tiny_config(straight, 4))
     training.train(tiny_config(resumed, 2))
+    # A run killed after its last checkpoint (step 2) has logged a step the resume repeats.
+    with open(resumed / "log.csv", "a", newline="") as f:
+        csv.writer(f).writerow(["3", "9.9", "9.9", "0", "0", "1.0"])
     b = training.train(tiny_config(resumed, 4), resume=True)
-    assert read_log(straight) == [row[:5] + [row[5]] for row in read_log(straight)]
-    assert [r[:5] for r in read_log(straight)] == [r[:5] for r in read_log(resumed)]
+    straight_log, resumed_log = read_csv(straight / "log.csv"), read_csv(resumed / "log.csv")
+    assert straight_log[0] == resumed_log[0] == list(training.CSV_FIELDS)
+    assert [int(r[0]) for r in resumed_log[1:]] == [1, 2, 3, 4]  # every step once, the stale row dropped
+    # Row for row the same numbers; only the wall-clock column may differ.
+    seconds = training.CSV_FIELDS.index("seconds")
+    assert [r[:seconds] + r[seconds + 1:] for r in straight_log] == [r[:seconds] + r[seconds + 1:] for r in resumed_log]
+    assert all(float(r[seconds]) >= 0 for r in resumed_log[1:])
+    assert read_csv(straight / "validation.csv") == read_csv(resumed / "validation.csv")
     for key, value in a.net.state_dict().items():
         assert torch.equal(value, b.net.state_dict()[key]), key
     assert torch.equal(a.current_pattern(), b.current_pattern())
