@@ -40,6 +40,7 @@ from benchmarks_md import write_section
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from ltcrender.errors import InputError  # noqa: E402
 from reconstruct import baselines, load_model, patterns, procedural  # noqa: E402
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf, linear_to_srgb  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
@@ -71,10 +72,17 @@ def run_folder(out: Path, name: str, seed: int, config_seed: int) -> Path:
 
 
 def finished_steps(run: Path) -> int:
-    try:
-        return int(load_model(run / "model.pt").info.get("steps", 0))
-    except Exception:  # no model yet, or one being written
+    """Steps of the run's exported model, 0 when it has none yet. svbrdf-train writes model.pt
+    atomically, so one that is there is complete: one that does not load stops the ablation
+    (training it again would silently throw its run away)."""
+    path = run / "model.pt"
+    if not path.exists():
         return 0
+    try:
+        model = load_model(path)
+    except InputError as exc:
+        raise SystemExit(f"ablation: {exc}; delete the file to train that run again") from exc
+    return int(model.info.get("steps", 0))
 
 
 def train_all(args: argparse.Namespace, config) -> float:
