@@ -21,6 +21,7 @@ from reconstruct.procedural import (
     generate_with_info,
     height_to_normal,
     is_test_seed,
+    structures,
     train_seed,
 )
 from reconstruct.procedural import test_seeds as held_out_seeds  # aliased: pytest would collect it
@@ -177,13 +178,14 @@ def test_bump_strength_varies(variety):
 
 def test_structures_tie_masks_and_tone_to_height():
     """Grout is the low part of a tile field; wood colour follows the ring grooves."""
-    st = procedural._tile_structure(np.random.default_rng(7), 128, brick=False)
-    grout = st["mask"] > 0.5
+    st = structures.tile_structure(np.random.default_rng(7), 128, brick=False)
+    assert isinstance(st, procedural.Structure) and st.mask_name == "grout"
+    grout = st.mask > 0.5
     assert grout.any() and (~grout).any()
-    assert st["height"][grout].mean() < st["height"][~grout].mean()
+    assert st.height[grout].mean() < st.height[~grout].mean()
     for seed in range(5):
-        st = procedural._wood_structure(np.random.default_rng(seed), 64)
-        tone, height = st["tone"], st["height"]
+        st = structures.wood_structure(np.random.default_rng(seed), 64)
+        tone, height = st.tone, st.height
         # Dark late-wood rings (high tone) are the grooves.
         assert height[tone > 0.6].mean() < height[tone < 0.3].mean() - 0.1, seed
 

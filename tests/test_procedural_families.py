@@ -13,6 +13,7 @@ import torch
 
 from reconstruct import procedural as P
 from reconstruct.encoding import DIFFUSE, NORMAL, ROUGHNESS, SPECULAR, linear_to_srgb
+from reconstruct.procedural.generator import generate_with_fields
 
 SIZE = 48
 SEEDS = range(400)
@@ -25,7 +26,7 @@ SMOOTH_NORMAL_GRADIENT_MAX = 16.0
 @pytest.fixture(scope="module")
 def widened():
     """400 seeds under v2 at size 48 with descriptions and the fields behind them (about 2 s)."""
-    return [P._generate(seed, SIZE, "v2") for seed in SEEDS]
+    return [generate_with_fields(seed, SIZE, "v2") for seed in SEEDS]
 
 
 def of_family(widened, family):
