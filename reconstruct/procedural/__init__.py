@@ -38,7 +38,7 @@ benchmark can report the two side by side, per family (``generate_with_info``'s 
 The default stays ``"v1"`` so that every existing figure and the shipped model's training data
 keep their materials; training should ask for ``"v2"``.
 
-Draws whose length depends on the map size come from child generators (``_fork``), so a seed
+Draws whose length depends on the map size come from child generators (``noise.fork``), so a seed
 gives the same recipe (kind, colours, roughness, bump strength, mixture) at every size; only the
 noise realisations change with the size.
 
