@@ -18,13 +18,29 @@ Conditional Wasserstein loss (Arjovsky et al. 2017) with gradient penalty
     (WGAN-GP, Gulrajani et al. 2017), ``x_hat`` a random per-sample interpolation of the
     real and fake encoded maps, the gradient taken with respect to the maps only (the
     conditioning image is the same for both). The generator minimises ``-E[D(fake)]``.
+
+Balancing the maps' terms (``loss_balance``, off by default)
+    ``"log"`` minimises the mean of ``log(term + LOG_BALANCE_FLOOR)`` instead of the mean of the
+    terms: each map's gradient is divided by its current error, so a map whose error is already
+    small (the normals under the flat hedge) counts as much as one whose error is large. It is
+    the homoscedastic-uncertainty weighting of Kendall et al. 2018 (``term / b + log b`` per map)
+    at its optimum ``b = term``, with no weights to learn or to checkpoint.
+
+Rendering loss (``render_loss_weight`` in the trainer, 0 by default)
+    The predicted and the true maps rendered under the capture pattern by one differentiable
+    renderer (:func:`render_for_loss`), compared as the network sees images: the mean absolute
+    difference of ``transform_input`` (the log transform of :mod:`reconstruct.network`), so the
+    screen's mirror highlight does not outweigh the diffuse level. It asks the prediction to
+    explain the input, where the map terms ask it to match the maps.
 """
 
 from __future__ import annotations
 
 import torch
 
+from ltcrender.geometry import CaptureSetup
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf
+from reconstruct.network import DEFAULT_INPUT_SCALE, transform_input
 
 GP_WEIGHT = 10.0
 # The paper's section 4.1 weights of Eq. 7.
@@ -35,6 +51,9 @@ ADVERSARIAL_WEIGHT = 1e-3
 # fell; with this term it left that plateau within 300 steps (README, the pattern ablation).
 NORMAL_LOSSES = ("l1", "l2")
 NORMAL_L2_WEIGHT = 10.0
+LOSS_BALANCES = ("none", "log")
+# Below an error of this size a map's weight under "log" stops growing (1/floor at most).
+LOG_BALANCE_FLOOR = 1e-3
 
 
 def map_terms(pred: torch.Tensor, target: torch.Tensor, normal_loss: str = "l1") -> dict[str, torch.Tensor]:
@@ -50,6 +69,38 @@ def map_terms(pred: torch.Tensor, target: torch.Tensor, normal_loss: str = "l1")
     if normal_loss == "l2":
         terms["normal"] = NORMAL_L2_WEIGHT * (diff[..., MAP_SLICES["normal"], :, :] ** 2).mean()
     return terms
+
+
+def combine_terms(terms: dict[str, torch.Tensor], loss_balance: str = "none") -> torch.Tensor:
+    """The pixel loss from :func:`map_terms`: their mean, or with ``loss_balance="log"`` the mean of
+    ``log(term + LOG_BALANCE_FLOOR)`` (module docstring)."""
+    if loss_balance == "none":
+        return sum(terms.values()) / len(terms)
+    if loss_balance == "log":
+        return sum(torch.log(t + LOG_BALANCE_FLOOR) for t in terms.values()) / len(terms)
+    raise ValueError(f"loss_balance: expected one of {', '.join(LOSS_BALANCES)}, got {loss_balance!r}")
+
+
+def render_for_loss(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
+    """The rendering loss's renderer: ``[B, 10, H, W]`` maps under ``pattern [3, Hp, Wp]`` ->
+    ``[B, 3, H, W]``, differentiable in the maps (today the torch LTC oracle; swap it here)."""
+    from ltcrender.torch_ltc import render_torch
+
+    return render_torch(maps, pattern, setup)
+
+
+def rendering_loss(pred: torch.Tensor, target: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup,
+                   input_scale: float = DEFAULT_INPUT_SCALE) -> torch.Tensor:
+    """Mean absolute difference of ``transform_input`` of the predicted and the true maps rendered
+    under ``pattern`` (module docstring). The pattern is held fixed (detached): this term trains the
+    network to explain its input, not the pattern to make that easy."""
+    if pred.shape != target.shape:
+        raise ValueError(f"pred {tuple(pred.shape)} and target {tuple(target.shape)} differ in shape")
+    pattern = pattern.detach()
+    with torch.no_grad():
+        reference = transform_input(render_for_loss(target, pattern, setup), input_scale)
+    image = transform_input(render_for_loss(pred, pattern, setup), input_scale)
+    return (image - reference).abs().mean()
 
 
 def map_l1(pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -126,15 +177,18 @@ def generator_loss(
     pixel_weight: float = PIXEL_WEIGHT,
     adversarial_weight: float = ADVERSARIAL_WEIGHT,
     normal_loss: str = "l1",
+    loss_balance: str = "none",
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Eq. 7: ``pixel_weight * L_pix + adversarial_weight * L_cadv``, and the terms as floats.
 
     ``critic=None`` or ``adversarial_weight=0`` gives the pixel loss alone. ``normal_loss="l2"``
     replaces the normal map's L1 term by ``NORMAL_L2_WEIGHT`` times its mean squared error.
+    ``loss_balance`` combines the per-map terms (:func:`combine_terms`); the logged ``"pixel"`` is
+    their plain mean whatever the balance, so runs stay comparable.
     """
     terms = map_terms(pred, target, normal_loss)
     pix = sum(terms.values()) / len(terms)
-    total = pixel_weight * pix
+    total = pixel_weight * (pix if loss_balance == "none" else combine_terms(terms, loss_balance))
     logs = {f"l1_{k}": v.item() for k, v in terms.items()}
     logs["pixel"] = pix.item()
     if critic is not None and adversarial_weight:

@@ -16,6 +16,22 @@ def map_rmse(pred: torch.Tensor, target: torch.Tensor) -> dict[str, float]:
     return out
 
 
+def stride_energy(maps: torch.Tensor, stride: int) -> torch.Tensor:
+    """Share of each map's non-constant power at the frequencies of a period-``stride`` pattern:
+    ``[B, C]``, in [0, 1]. The DFT of each channel ``[H, W]`` (``H`` and ``W`` multiples of
+    ``stride``), power on the lattice of frequencies ``(k H / stride, l W / stride)`` except (0, 0),
+    over all power except (0, 0). A checkerboard at an upsampler's stride puts its energy there;
+    white noise has ``(stride^2 - 1) / (H W - 1)`` of it there. A constant channel gives 0."""
+    h, w = maps.shape[-2:]
+    if stride < 2 or h % stride or w % stride:
+        raise ValueError(f"stride_energy: map size {h} x {w} must be a multiple of stride {stride} >= 2")
+    power = torch.fft.fft2(maps.double()).abs() ** 2
+    power[..., 0, 0] = 0.0
+    total = power.sum(dim=(-2, -1))
+    lattice = power[..., :: h // stride, :: w // stride].sum(dim=(-2, -1))
+    return torch.where(total > 0, lattice / total.clamp_min(1e-300), torch.zeros_like(total)).float()
+
+
 def image_rmse(pred: torch.Tensor, target: torch.Tensor) -> float:
     """RMSE of two renderings ``[B, 3, H, W]`` after clamping to [0, 1] and sRGB encoding."""
     from .encoding import linear_to_srgb

@@ -31,6 +31,26 @@ Output mapping (CONVENTIONS s.2 channel layout, :mod:`reconstruct.encoding`)
     for 3000 steps (raw ``z`` about 32, predicted normals flat to 2e-3). Diffuse, roughness and
     specular: sigmoid into ``[0, 1]`` (linear albedos, perceptual roughness).
 
+    ``normal_output = "height"`` (off by default) makes raw channel 0 a height field ``h`` in
+    pixel pitches and the normal ``normalize(-dh/dx, -dh/dy, 1)`` from its finite differences
+    (:func:`height_to_normal`; x grows with the column, y falls with the row, CONVENTIONS s.2).
+    Such normals are integrable by construction: a per-pixel tilt the image cannot pin down can
+    no longer be chosen freely at each pixel. Pixel pitches rather than sample widths, so that
+    the same features give the same slopes at any resolution, as a convolution sees them.
+
+Options (all off by default: the shipped model's configuration is unchanged)
+    ``upsample_init = "icnr"``: the 1x1 convolution before each PixelShuffle starts as ICNR
+    (Aitken et al. 2017), every one of the four sub-pixel filters a copy of one filter, so a
+    fresh upsampler is nearest-neighbour upsampling of a 1x1 convolution: no checkerboard at
+    the stride at initialisation.
+    ``global_track = true``: a per-image global feature vector in the manner of Deschaintre et
+    al. 2018. The mean over the pixels of every encoder level's and the middle block's features
+    goes through two fully connected layers; a linear map of that vector is added, broadcast
+    over the pixels, to the decoder's input at each scale. Its output layers start at zero, so
+    a fresh network computes what one without the track computes. NAFNet's channel attention
+    is global too, but per block and multiplicative; this carries context (metal or dielectric,
+    the material's overall tone) from the whole image to every scale additively.
+
 Sizes
     ``H`` and ``W`` need not be multiples of ``2**levels``: the input is padded
     (replicate) to the next multiple and the output cropped back.
@@ -59,7 +79,14 @@ DEFAULT_NET_CONFIG = {
     "input_scale": DEFAULT_INPUT_SCALE,
     "dw_expand": 2,
     "ffn_expand": 2,
+    "normal_output": "slopes",
+    "upsample_init": "default",
+    "global_track": False,
 }
+NORMAL_OUTPUTS = ("slopes", "height")
+UPSAMPLE_INITS = ("default", "icnr")
+# Width of the global track's feature vector, in multiples of the network's width.
+GLOBAL_TRACK_EXPANSION = 4
 
 
 def transform_input(image: torch.Tensor, input_scale: float = DEFAULT_INPUT_SCALE) -> torch.Tensor:
@@ -79,7 +106,9 @@ def position_grid(height: int, width: int, *, device=None, dtype=torch.float32) 
 
 
 class LayerNorm2d(nn.Module):
-    """Layer norm over the channel axis of a ``[B, C, H, W]`` tensor, with per-channel affine."""
+    """Layer norm over the channel axis of a ``[B, C, H, W]`` tensor, with per-channel affine.
+
+    Not ``GroupNorm(1, C)``: that normalises over ``C, H, W`` together, a different function."""
 
     def __init__(self, channels: int, eps: float = 1e-6):
         super().__init__()
@@ -89,7 +118,8 @@ class LayerNorm2d(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         # F.layer_norm over a channels-last view: same result as normalising over dim 1 by
-        # hand, and several times faster on CPU (forward + backward).
+        # hand, and several times faster on CPU (forward + backward); on a channels-last
+        # tensor the view is contiguous and nothing is copied.
         y = F.layer_norm(x.permute(0, 2, 3, 1), (x.shape[1],), self.weight, self.bias, self.eps)
         return y.permute(0, 3, 1, 2)
 
@@ -160,6 +190,9 @@ class SVBRDFNet(nn.Module):
         input_scale: float = DEFAULT_INPUT_SCALE,
         dw_expand: int = 2,
         ffn_expand: int = 2,
+        normal_output: str = "slopes",
+        upsample_init: str = "default",
+        global_track: bool = False,
     ):
         super().__init__()
         enc_blocks = [int(n) for n in enc_blocks]
@@ -170,6 +203,12 @@ class SVBRDFNet(nn.Module):
             raise ValueError("width must be positive and block counts non-negative")
         if input_scale <= 0:
             raise ValueError(f"input_scale must be positive, got {input_scale}")
+        if normal_output not in NORMAL_OUTPUTS:
+            raise ValueError(f"normal_output must be one of {', '.join(NORMAL_OUTPUTS)}, got {normal_output!r}")
+        if upsample_init not in UPSAMPLE_INITS:
+            raise ValueError(f"upsample_init must be one of {', '.join(UPSAMPLE_INITS)}, got {upsample_init!r}")
+        if not isinstance(global_track, bool):
+            raise ValueError(f"global_track must be true or false, got {global_track!r}")
         self._config = {
             "width": int(width),
             "enc_blocks": enc_blocks,
@@ -179,7 +218,11 @@ class SVBRDFNet(nn.Module):
             "input_scale": float(input_scale),
             "dw_expand": int(dw_expand),
             "ffn_expand": int(ffn_expand),
+            "normal_output": normal_output,
+            "upsample_init": upsample_init,
+            "global_track": global_track,
         }
+        self.normal_output = normal_output
         self.position_channels = bool(position_channels)
         self.input_scale = float(input_scale)
         in_channels = IMAGE_CHANNELS + (POSITION_CHANNELS if self.position_channels else 0)
@@ -201,6 +244,21 @@ class SVBRDFNet(nn.Module):
             chan //= 2
             self.decoders.append(_blocks(n, chan, dw_expand, ffn_expand))
         self.pad_multiple = 2 ** len(enc_blocks)
+        if upsample_init == "icnr":
+            for up in self.ups:
+                icnr_(up[0].weight, 2)
+        # Built last, so the other weights draw the same initial values with or without it.
+        self.global_in = self.global_out = None
+        if global_track:
+            features = GLOBAL_TRACK_EXPANSION * width
+            pooled = sum(width * 2 ** k for k in range(len(enc_blocks) + 1))  # encoders and middle
+            self.global_in = nn.Sequential(nn.Linear(pooled, features), nn.GELU(),
+                                           nn.Linear(features, features), nn.GELU())
+            self.global_out = nn.ModuleList(
+                nn.Linear(features, width * 2 ** k) for k in reversed(range(len(dec_blocks))))
+            for layer in self.global_out:
+                nn.init.zeros_(layer.weight)
+                nn.init.zeros_(layer.bias)
 
     def config(self) -> dict:
         """The constructor arguments as a plain dict (ints, floats, bools, lists): ``SVBRDFNet(**cfg)``."""
@@ -249,19 +307,58 @@ class SVBRDFNet(nn.Module):
             skips.append(x)
             x = down(x)
         x = self.middle(x)
-        for decoder, up, skip in zip(self.decoders, self.ups, reversed(skips), strict=True):
-            x = decoder(up(x) + skip)
+        if self.global_in is None:
+            for decoder, up, skip in zip(self.decoders, self.ups, reversed(skips), strict=True):
+                x = decoder(up(x) + skip)
+        else:
+            # Means over the padded frame: the replicate padding weighs the edge pixels a little more.
+            g = self.global_in(torch.cat([f.mean(dim=(2, 3)) for f in (*skips, x)], dim=1))
+            for decoder, up, skip, out in zip(self.decoders, self.ups, reversed(skips), self.global_out, strict=True):
+                x = decoder(up(x) + skip + out(g)[:, :, None, None])
         raw = self.ending(x)[..., :h, :w]
-        return raw_to_svbrdf(raw)
+        return raw_to_svbrdf(raw, self.normal_output)
 
 
-def raw_to_svbrdf(raw: torch.Tensor) -> torch.Tensor:
+def icnr_(weight: torch.Tensor, scale: int) -> torch.Tensor:
+    """ICNR initialisation (Aitken et al. 2017) of the ``[C * scale^2, C_in, k, k]`` weight of a
+    convolution followed by ``PixelShuffle(scale)``: one filter per output channel drawn as
+    ``Conv2d`` draws them, copied to its ``scale^2`` sub-pixel positions (PixelShuffle takes
+    output channel ``c``'s sub-pixels from input channels ``c * scale^2 ... + scale^2 - 1``)."""
+    out_channels = weight.shape[0] // scale ** 2
+    sub = torch.empty(out_channels, *weight.shape[1:], dtype=weight.dtype)
+    nn.init.kaiming_uniform_(sub, a=5 ** 0.5)  # nn.Conv2d's default, over the same fan-in
+    with torch.no_grad():
+        weight.copy_(sub.repeat_interleave(scale ** 2, dim=0))
+    return weight
+
+
+def height_to_normal(height: torch.Tensor) -> torch.Tensor:
+    """Unit normals ``[B, 3, H, W]`` of a height field ``[B, H, W]`` in pixel pitches:
+    ``normalize(-dh/dx, -dh/dy, 1)`` with ``x`` growing with the column and ``y`` falling with the
+    row (CONVENTIONS s.2: row 0 is the ``+y`` edge). Differences are central inside and one-sided
+    at the edges (``torch.gradient``, as ``numpy.gradient`` in :mod:`reconstruct.procedural`); a
+    dimension of one pixel has zero slope along it."""
+    zero = torch.zeros_like(height)
+    d_row = torch.gradient(height, dim=-2)[0] if height.shape[-2] > 1 else zero
+    d_col = torch.gradient(height, dim=-1)[0] if height.shape[-1] > 1 else zero
+    normal = torch.stack([-d_col, d_row, torch.ones_like(height)], dim=1)  # dh/dy = -d_row
+    return normal / normal.norm(dim=1, keepdim=True)
+
+
+def raw_to_svbrdf(raw: torch.Tensor, normal_output: str = "slopes") -> torch.Tensor:
     """Map 10 unconstrained channels to a valid SVBRDF (unit normal with z > 0, the rest in [0, 1]).
 
-    Channels 0, 1 are the normal's slopes; channel 2 is ignored (module docstring)."""
-    xy = raw[:, NORMAL][:, :2]
-    normal = torch.cat([xy, torch.ones_like(xy[:, :1])], dim=1)
-    normal = normal / normal.norm(dim=1, keepdim=True)
+    ``normal_output="slopes"``: channels 0, 1 are the normal's slopes, channel 2 is ignored;
+    ``"height"``: channel 0 is a height field (:func:`height_to_normal`), 1 and 2 are ignored
+    (module docstring)."""
+    if normal_output == "height":
+        normal = height_to_normal(raw[:, 0])
+    elif normal_output == "slopes":
+        xy = raw[:, NORMAL][:, :2]
+        normal = torch.cat([xy, torch.ones_like(xy[:, :1])], dim=1)
+        normal = normal / normal.norm(dim=1, keepdim=True)
+    else:
+        raise ValueError(f"normal_output: expected one of {', '.join(NORMAL_OUTPUTS)}, got {normal_output!r}")
     return torch.cat(
         [
             normal,

@@ -6,13 +6,24 @@ Each step renders ground-truth SVBRDFs under the current pattern with the online
 backward pass. Everything random is drawn from (seed, step), so a resumed run repeats the
 uninterrupted one exactly. Runs under ``torchrun`` with DistributedDataParallel (gloo on CPU),
 the pattern a parameter shared by all ranks.
+
+Throughput options (off by default; none changes what is computed, only how):
+``channels_last`` keeps the network's weights and activations in NHWC memory (the layer norms
+then normalise a contiguous last axis and the convolutions skip their layout conversions);
+``compile`` runs the network's training forward through ``torch.compile`` (the first step then
+takes minutes; validation stays eager); ``data_workers = N`` makes the next batches' materials in
+N worker processes while the current step runs. A batch is the pure function
+:func:`batch_materials` of (config, step, rank), so the worker path gives bitwise the batches of
+the in-process one and a resumed run stays exact.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import csv
 import dataclasses
 import math
+import multiprocessing
 import os
 import time
 from collections.abc import Callable
@@ -72,6 +83,8 @@ class TrainConfig:
     pixel_weight: float = losses.PIXEL_WEIGHT
     adversarial_weight: float = losses.ADVERSARIAL_WEIGHT
     normal_loss: str = "l1"  # or "l2" (losses.NORMAL_L2_WEIGHT * squared error of the normal map)
+    loss_balance: str = "none"  # or "log": each map's term divided by its current size (losses.py)
+    render_loss_weight: float = 0.0  # > 0: add the rendering loss under the capture pattern (losses.py)
     critic: bool = True
     noise: float = 0.01  # sensor noise, relative standard deviation of the input image
     perturb: bool = False  # capture-perturbation augmentation (paper Fig. 5)
@@ -85,6 +98,9 @@ class TrainConfig:
     checkpoint_every: int = 500
     checkpoint_minutes: float = 5.0
     threads: int = 0  # torch threads per rank (0: torch's default)
+    channels_last: bool = False  # NHWC memory for the network (module docstring)
+    compile: bool = False  # torch.compile the network's training forward
+    data_workers: int = 0  # processes making the next batches' materials (0: in the training process)
     network: dict = field(default_factory=lambda: dict(DEFAULT_NET_CONFIG))
     setup: dict = field(default_factory=lambda: CaptureSetup().to_dict())
 
@@ -106,6 +122,16 @@ class TrainConfig:
                              f"{', '.join(patterns.PATTERN_PARAMETRIZATIONS)}, got {self.pattern_parametrization!r}")
         if not (isinstance(self.pattern_grid, int) and 0 <= self.pattern_grid <= self.pattern_size):
             raise InputError(f"config: pattern_grid must be an integer in [0, pattern_size], got {self.pattern_grid!r}")
+        if not (isinstance(self.data_workers, int) and self.data_workers >= 0):
+            raise InputError(f"config: data_workers must be an integer >= 0, got {self.data_workers!r}")
+        if not self.render_loss_weight >= 0:
+            raise InputError(f"config: render_loss_weight must be >= 0, got {self.render_loss_weight!r}")
+        if self.render_loss_weight and self.pattern == "point":
+            raise InputError("config: render_loss_weight needs a screen pattern; the point light is rendered "
+                             "by a renderer without map gradients")
+        if self.loss_balance not in losses.LOSS_BALANCES:
+            raise InputError(f"config: loss_balance must be one of {', '.join(losses.LOSS_BALANCES)}, "
+                             f"got {self.loss_balance!r}")
         if self.normal_loss not in losses.NORMAL_LOSSES:
             raise InputError(f"config: normal_loss must be one of {', '.join(losses.NORMAL_LOSSES)}, "
                              f"got {self.normal_loss!r}")
@@ -216,6 +242,71 @@ class PatternParameter(torch.nn.Module):
         return patterns.pattern_from_logits(logits, self.parametrization)
 
 
+def batch_seeds(step: int, batch: int, rank: int = 0, world: int = 1) -> list[int]:
+    """The material seeds of rank ``rank``'s share of the global batch of ``step``."""
+    per_rank = batch // world
+    first = (step * batch + rank * per_rank) % procedural.TRAIN_SEED_LIMIT
+    return [procedural.train_seed((first + k) % procedural.TRAIN_SEED_LIMIT) for k in range(per_rank)]
+
+
+_STRIP_SOURCES: dict[tuple, _StripSource] = {}
+
+
+def batch_materials(data: str, size: int, seed: int, step: int, batch: int, rank: int = 0,
+                    world: int = 1) -> torch.Tensor:
+    """The training materials ``[batch / world, 10, size, size]`` of ``step`` on ``rank``: procedural
+    (``data == "procedural"``) or from a folder of Deschaintre et al. strips. A pure function of its
+    arguments, so a worker process makes the very batch the training process would."""
+    seeds = batch_seeds(step, batch, rank, world)
+    if data == "procedural":
+        return procedural.generate_batch(seeds, size)
+    key = (data, size, seed)
+    if key not in _STRIP_SOURCES:  # indexing the folder once per process
+        from .deschaintre import DeschaintreDataset
+
+        _STRIP_SOURCES[key] = _StripSource(DeschaintreDataset(data, crop=size, train=True, seed=seed))
+    return _STRIP_SOURCES[key].materials(seeds)
+
+
+def _init_data_worker() -> None:
+    torch.set_num_threads(1)  # the training process keeps the cores' threads
+
+
+class BatchPrefetcher:
+    """Makes the batches of the next steps in worker processes while the current step runs.
+
+    ``get(step)`` returns :func:`batch_materials` of ``step`` and queues the steps after it, up to
+    ``depth`` ahead; asked for a step it did not queue (the first call, a resume), it starts again
+    from there. The workers are spawned, not forked: a fork would copy the training process's
+    OpenCL and OpenMP state.
+    """
+
+    def __init__(self, workers: int, args: tuple, depth: int | None = None) -> None:
+        self.args = args  # (data, size, seed) ...
+        self.tail = None  # ... and (batch, rank, world)
+        self.depth = depth or 2 * workers
+        self.pool = concurrent.futures.ProcessPoolExecutor(
+            workers, mp_context=multiprocessing.get_context("spawn"), initializer=_init_data_worker)
+        self.pending: dict[int, concurrent.futures.Future] = {}
+
+    def get(self, step: int, batch: int, rank: int, world: int) -> torch.Tensor:
+        if step not in self.pending or self.tail != (batch, rank, world):
+            for future in self.pending.values():
+                future.cancel()
+            self.pending = {}
+            self.tail = (batch, rank, world)
+        for s in range(step, step + self.depth + 1):
+            if s not in self.pending:
+                self.pending[s] = self.pool.submit(batch_materials, *self.args, s, *self.tail)
+        return self.pending.pop(step).result()
+
+    def close(self) -> None:
+        for future in self.pending.values():
+            future.cancel()
+        self.pending = {}
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
 def _world() -> tuple[int, int]:
     if dist.is_available() and dist.is_initialized():
         return dist.get_rank(), dist.get_world_size()
@@ -234,6 +325,8 @@ class Trainer:
         self.setup = config.capture_setup()
         torch.manual_seed(config.seed)  # initial weights: the same on every rank
         self.net = SVBRDFNet(**config.network)
+        self.memory_format = torch.channels_last if config.channels_last else torch.contiguous_format
+        self.net.to(memory_format=self.memory_format)
         self.critic = PatchCritic() if config.critic and config.adversarial_weight > 0 else None
         self.learned = config.pattern == "learned"
         self.pattern_module = (PatternParameter(config.pattern_size, config.pattern_parametrization,
@@ -249,6 +342,8 @@ class Trainer:
             self.net_ddp = DDP(self.net)
             self.critic_ddp = DDP(self.critic) if self.critic else None
             self.pattern_ddp = DDP(self.pattern_module) if self.learned else None
+        self.net_train = torch.compile(self.net_ddp) if config.compile else self.net_ddp
+        self.prefetcher = None
         self.opt_net = torch.optim.Adam(self.net.parameters(), lr=config.lr, betas=(0.9, 0.9))
         self.opt_pattern = (torch.optim.Adam(self.pattern_module.parameters(), lr=config.pattern_lr)
                             if self.learned else None)
@@ -268,20 +363,21 @@ class Trainer:
             return self.pattern_module().detach().clone() if self.learned else self.fixed.clone()
 
     def batch_materials(self, step: int) -> torch.Tensor:
-        per_rank = self.config.batch // self.world
-        first = (step * self.config.batch + self.rank * per_rank) % procedural.TRAIN_SEED_LIMIT
-        seeds = [procedural.train_seed((first + k) % procedural.TRAIN_SEED_LIMIT) for k in range(per_rank)]
-        if self.config.data != "procedural":
-            return self._strip_dataset().materials(seeds)
-        return procedural.generate_batch(seeds, self.config.size)
+        c = self.config
+        if c.data_workers:
+            if self.prefetcher is None:
+                self.prefetcher = BatchPrefetcher(c.data_workers, (c.data, c.size, c.seed))
+            return self.prefetcher.get(step, c.batch, self.rank, self.world)
+        return batch_materials(c.data, c.size, c.seed, step, c.batch, self.rank, self.world)
 
-    def _strip_dataset(self):
-        if not hasattr(self, "_strips"):
-            from .deschaintre import DeschaintreDataset
+    def close(self) -> None:
+        """Stop the data workers, if any (a later step starts them again)."""
+        if self.prefetcher is not None:
+            self.prefetcher.close()
+            self.prefetcher = None
 
-            self._strips = _StripSource(DeschaintreDataset(self.config.data, crop=self.config.size,
-                                                           train=True, seed=self.config.seed))
-        return self._strips
+    def net_input(self, image: torch.Tensor) -> torch.Tensor:
+        return image.contiguous(memory_format=self.memory_format)
 
     def step_setup(self, step: int) -> CaptureSetup:
         c = self.config
@@ -332,13 +428,18 @@ class Trainer:
             self.opt_critic.step()
             logs["critic"] = loss_c.item()
         t3 = time.perf_counter()
-        pred = self.net_ddp(image)
+        pred = self.net_train(self.net_input(image))
         if self.critic is not None:
             for p in self.critic.parameters():
                 p.requires_grad_(False)
         total, terms = losses.generator_loss(self.critic_ddp, image, pred, maps, c.pixel_weight,
                                              c.adversarial_weight if self.critic is not None else 0.0,
-                                             c.normal_loss)
+                                             c.normal_loss, c.loss_balance)
+        if c.render_loss_weight:
+            rendering = losses.rendering_loss(pred, maps, pattern, self.step_setup(step), self.net.input_scale)
+            total = total + c.render_loss_weight * rendering
+            terms["render"] = rendering.item()
+            terms["total"] = total.item()
         self.opt_net.zero_grad(set_to_none=True)
         if self.opt_pattern:
             self.opt_pattern.zero_grad(set_to_none=True)
@@ -356,7 +457,8 @@ class Trainer:
         self.timing["network"] += t4 - t3
         self.step += 1
         return {"step": self.step, "loss": terms["total"], "pixel": terms["pixel"],
-                "adversarial": terms.get("adversarial", 0.0), "critic": logs["critic"]}
+                "adversarial": terms.get("adversarial", 0.0), "critic": logs["critic"],
+                "render": terms.get("render", 0.0)}
 
     # ----------------------------------------------------------------- validation
     @torch.no_grad()
@@ -366,7 +468,7 @@ class Trainer:
             seeds = procedural.test_seeds(c.val_count)
             self.val_maps = procedural.generate_batch(seeds, c.size)
         image = self.render(self.val_maps, self.current_pattern(), self.setup)
-        pred = torch.cat([self.net(image[i:i + 8]) for i in range(0, len(image), 8)])
+        pred = torch.cat([self.net(self.net_input(image[i:i + 8])) for i in range(0, len(image), 8)])
         self.val_images = image
         return map_rmse(pred, self.val_maps)
 
@@ -471,6 +573,15 @@ def train(config: TrainConfig, resume: bool = False,
             trainer.writer = SummaryWriter(str(out / "tensorboard"), purge_step=trainer.step or None)
         except ImportError:  # pragma: no cover - tensorboard is a dependency
             trainer.writer = None
+    try:
+        _loop(trainer, config, log_path, val_path, progress)
+    finally:
+        trainer.close()
+    return trainer
+
+
+def _loop(trainer: Trainer, config: TrainConfig, log_path: Path, val_path: Path,
+          progress: Callable[[int, int, dict], None] | None) -> None:
     last_save = time.perf_counter()
     start = time.perf_counter()
     while trainer.step < config.steps:
@@ -481,7 +592,7 @@ def train(config: TrainConfig, resume: bool = False,
             with open(log_path, "a", newline="") as f:
                 csv.writer(f).writerow([row[k] if k != "seconds" else f"{row[k]:.3f}" for k in CSV_FIELDS])
             if trainer.writer and step % config.log_every == 0:
-                for k in ("loss", "pixel", "adversarial", "critic"):
+                for k in ("loss", "pixel", "adversarial", "critic", "render"):
                     trainer.writer.add_scalar(f"train/{k}", row[k], step)
                 trainer.writer.add_scalar("train/lr", trainer.opt_net.param_groups[0]["lr"], step)
                 for k, v in trainer.timing.items():
@@ -508,7 +619,6 @@ def train(config: TrainConfig, resume: bool = False,
             last_save = time.perf_counter()
     if trainer.writer:
         trainer.writer.close()
-    return trainer
 
 
 def timing_split(trainer: Trainer) -> dict[str, float]:
@@ -517,4 +627,4 @@ def timing_split(trainer: Trainer) -> dict[str, float]:
     return {k: v / steps for k, v in trainer.timing.items()}
 
 
-__all__ = ["TrainConfig", "load_config", "train", "Trainer", "timing_split"]
+__all__ = ["TrainConfig", "load_config", "train", "Trainer", "timing_split", "batch_materials", "BatchPrefetcher"]

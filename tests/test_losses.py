@@ -146,3 +146,47 @@ def test_l2_normal_term_is_the_weighted_squared_error_of_the_encoded_normals():
                                        + l2["l1_specular"]) / 4, rel_tol=1e-5)
     with pytest.raises(ValueError, match="normal_loss"):
         generator_loss(None, torch.zeros(2, 3, 8, 8), pred, target, normal_loss="huber")
+
+
+def test_log_balance_weighs_each_map_by_its_inverse_error():
+    from reconstruct.losses import LOG_BALANCE_FLOOR, combine_terms, map_terms
+
+    target = random_svbrdf(2, 8, 8, 3)
+    pred = random_svbrdf(2, 8, 8, 4).requires_grad_(True)
+    terms = map_terms(pred, target, "l2")
+    values = torch.stack(list(terms.values()))
+    assert torch.isclose(combine_terms(terms), values.mean())
+    grads = torch.autograd.grad(combine_terms(terms, "log"), list(terms.values()))
+    torch.testing.assert_close(torch.stack(grads), 1 / (4 * (values.detach() + LOG_BALANCE_FLOOR)))
+    _, none_logs = generator_loss(None, torch.zeros(2, 3, 8, 8), pred, target)
+    total, logs = generator_loss(None, torch.zeros(2, 3, 8, 8), pred, target, loss_balance="log")
+    assert logs["pixel"] == none_logs["pixel"]  # the logged pixel loss is the plain mean either way
+    assert total.item() < 0  # logs of errors below 1
+    with pytest.raises(ValueError, match="loss_balance"):
+        combine_terms(terms, "softmax")
+
+
+def test_rendering_loss_is_zero_for_the_truth_and_grows_with_any_map():
+    from ltcrender.geometry import CaptureSetup
+    from reconstruct.encoding import MAP_SLICES
+    from reconstruct.losses import rendering_loss
+
+    g = torch.Generator().manual_seed(5)
+    raw = torch.randn(1, 10, 8, 8, generator=g) * 0.3
+    raw[:, 7:10] -= 1.5  # dielectric-like speculars, so the diffuse is visible too
+    maps = raw_to_svbrdf(raw)
+    pattern = torch.rand(3, 16, 16, generator=g, requires_grad=True)
+    setup = CaptureSetup()
+    assert rendering_loss(maps, maps.clone(), pattern, setup).item() == 0.0
+    for name, sl in MAP_SLICES.items():
+        bumped = raw.clone()
+        bumped[:, sl] += 0.5 if name != "normal" else torch.tensor([0.4, -0.3, 0.0])[None, :, None, None]
+        pred = raw_to_svbrdf(bumped).requires_grad_(True)
+        small = rendering_loss(raw_to_svbrdf(raw + (bumped - raw) * 0.2), maps, pattern, setup).item()
+        loss = rendering_loss(pred, maps, pattern, setup)
+        assert loss.item() > small > 0, name
+        loss.backward()
+        assert pred.grad[:, sl].abs().sum() > 0, name
+    assert pattern.grad is None  # the pattern is held fixed by this term
+    with pytest.raises(ValueError, match="shape"):
+        rendering_loss(maps, maps[..., :4], pattern, setup)

@@ -202,3 +202,175 @@ def test_critic_patch_map_shape_and_config(size, expected):
     rebuilt.load_state_dict(critic.state_dict())
     x, m = hdr_image(1, 32, 32), torch.rand(1, 10, 32, 32)
     assert torch.equal(rebuilt(x, m), critic(x, m))
+
+
+# --------------------------------------------------------------------- levers (all off by default)
+
+def test_layer_norm2d_is_channel_normalisation_in_either_memory_format():
+    from reconstruct.network import LayerNorm2d
+
+    torch.manual_seed(0)
+    norm = LayerNorm2d(6)
+    with torch.no_grad():
+        norm.weight.uniform_(0.5, 2.0)
+        norm.bias.uniform_(-1.0, 1.0)
+    x = torch.randn(2, 6, 5, 7, dtype=torch.float64) * 3 + 1
+    mu = x.mean(dim=1, keepdim=True)
+    var = ((x - mu) ** 2).mean(dim=1, keepdim=True)
+    by_hand = (x - mu) / torch.sqrt(var + norm.eps) * norm.weight.double()[:, None, None] \
+        + norm.bias.double()[:, None, None]
+    norm = norm.double()
+    torch.testing.assert_close(norm(x), by_hand)
+    torch.testing.assert_close(norm(x.contiguous(memory_format=torch.channels_last)), by_hand)
+    group = torch.nn.GroupNorm(1, 6, eps=norm.eps).double()
+    group.load_state_dict(norm.state_dict())
+    assert not torch.allclose(group(x), by_hand)  # GroupNorm(1) pools over H, W too: not the same
+
+
+def test_channels_last_network_computes_the_same_maps():
+    torch.manual_seed(0)
+    net = SVBRDFNet(**SMALL)
+    img = hdr_image(2, 24, 20)
+    with torch.no_grad():
+        ref = net(img)
+        net.to(memory_format=torch.channels_last)
+        fast = net(img.contiguous(memory_format=torch.channels_last))
+    torch.testing.assert_close(fast, ref, atol=2e-5, rtol=1e-4)
+
+
+def test_height_output_normals_are_the_height_fields_finite_differences():
+    from reconstruct import procedural
+    from reconstruct.network import height_to_normal
+
+    g = torch.Generator().manual_seed(3)
+    h = torch.randn(2, 9, 9, generator=g, dtype=torch.float64)
+    raw = torch.cat([h[:, None], torch.randn(2, 9, 9, 9, generator=g, dtype=torch.float64)], dim=1)
+    n = raw_to_svbrdf(raw, "height")[:, NORMAL]
+    # By hand, inside: central differences; x grows with the column, y with the row's decrease.
+    dh_dx = (h[:, 1:-1, 2:] - h[:, 1:-1, :-2]) / 2
+    dh_dy = (h[:, :-2, 1:-1] - h[:, 2:, 1:-1]) / 2  # row i - 1 lies at larger y
+    expected = torch.stack([-dh_dx, -dh_dy, torch.ones_like(dh_dx)], dim=1)
+    expected = expected / expected.norm(dim=1, keepdim=True)
+    torch.testing.assert_close(n[:, :, 1:-1, 1:-1], expected)
+    # The generator's height-to-normal (heights in sample widths) agrees everywhere, edges included.
+    for b in range(2):
+        torch.testing.assert_close(n[b].float(), procedural.height_to_normal(h[b].numpy() / 9), atol=1e-6, rtol=0)
+    # A plane rising towards +x and +y (towards column W-1 and row 0) tilts its normal to -x, -y.
+    i, j = torch.meshgrid(torch.arange(6.0), torch.arange(6.0), indexing="ij")
+    plane = (0.5 * j - 0.25 * i)[None]
+    torch.testing.assert_close(height_to_normal(plane)[0, :, 3, 3],
+                               torch.tensor([-0.5, -0.25, 1.0]) / (1 + 0.25 + 0.0625) ** 0.5)
+    assert torch.equal(raw_to_svbrdf(raw, "height")[:, 3:], raw_to_svbrdf(raw)[:, 3:])
+    with pytest.raises(ValueError, match="normal_output"):
+        raw_to_svbrdf(raw, "free")
+
+
+def test_height_output_network_gives_integrable_normals():
+    torch.manual_seed(0)
+    nets = {kind: SVBRDFNet(**SMALL, normal_output=kind) for kind in ("slopes", "height")}
+    img = hdr_image(1, 16, 16)
+    for net in nets.values():
+        with torch.no_grad():
+            net.ending.weight.normal_(0.0, 0.3)  # a fresh ending predicts nearly flat normals
+    curls = {}
+    for kind, net in nets.items():
+        with torch.no_grad():
+            n = net(img)[:, NORMAL].double()
+        p, q = -n[:, 0] / n[:, 2], -n[:, 1] / n[:, 2]  # dh/dx and dh/dy implied by the normals
+        # Discrete curl with the same central differences: zero iff (p, q) is a gradient field.
+        dp_dy = (p[:, :-2, 1:-1] - p[:, 2:, 1:-1]) / 2
+        dq_dx = (q[:, 1:-1, 2:] - q[:, 1:-1, :-2]) / 2
+        curls[kind] = (dp_dy - dq_dx).abs().max().item() / p.abs().max().item()
+    assert curls["height"] < 1e-5 < 0.01 < curls["slopes"], curls
+
+
+def test_icnr_upsampler_is_nearest_neighbour_at_init():
+    from torch.nn.functional import interpolate
+
+    torch.manual_seed(0)
+    icnr = SVBRDFNet(**SMALL, upsample_init="icnr")
+    torch.manual_seed(0)
+    plain = SVBRDFNet(**SMALL)
+    fan_in = icnr.ups[0][0].in_channels
+    x = torch.randn(2, fan_in, 5, 6)
+    with torch.no_grad():
+        up = icnr.ups[0](x)
+        conv = torch.nn.functional.conv2d(x, icnr.ups[0][0].weight[::4])
+        torch.testing.assert_close(up, interpolate(conv, scale_factor=2, mode="nearest"))
+        rough = plain.ups[0](x)
+        assert not torch.allclose(rough, interpolate(rough[..., ::2, ::2], scale_factor=2, mode="nearest"))
+    # Only the upsamplers' weights differ; the weights are drawn at Conv2d's scale.
+    for (name, a), b in zip(icnr.state_dict().items(), plain.state_dict().values(), strict=True):
+        assert torch.equal(a, b) == (not name.startswith("ups.")), name
+    assert icnr.ups[0][0].weight.abs().max() <= fan_in ** -0.5 + 1e-6
+
+
+def test_stride_energy_finds_a_checkerboard():
+    from reconstruct.metrics import stride_energy
+
+    g = torch.Generator().manual_seed(0)
+    smooth = torch.nn.functional.interpolate(torch.rand(1, 2, 4, 4, generator=g), size=(32, 32), mode="bicubic",
+                                             align_corners=False)
+    checker = ((torch.arange(32)[:, None] + torch.arange(32)[None]) % 2).float()
+    noise = torch.rand(64, 1, 32, 32, generator=g)
+    assert stride_energy(smooth, 2).max() < 0.01
+    torch.testing.assert_close(stride_energy(checker[None, None], 2), torch.ones(1, 1))
+    assert stride_energy(smooth + 0.3 * checker, 2).min() > 0.1
+    assert abs(stride_energy(noise, 2).mean().item() - 3 / 1023) < 0.002  # white noise: its share
+    assert stride_energy(torch.ones(1, 1, 8, 8), 2).item() == 0.0
+    with pytest.raises(ValueError, match="stride"):
+        stride_energy(smooth[..., :30], 4)
+
+
+def test_global_track_starts_as_the_network_without_it_and_learns():
+    torch.manual_seed(0)
+    plain = SVBRDFNet(**SMALL)
+    torch.manual_seed(0)
+    track = SVBRDFNet(**SMALL, global_track=True)
+    assert track.config()["global_track"] and not plain.config()["global_track"]
+    extra = set(track.state_dict()) - set(plain.state_dict())
+    assert extra and all(k.startswith("global_") for k in extra)
+    for k, v in plain.state_dict().items():
+        assert torch.equal(v, track.state_dict()[k]), k
+    img = hdr_image(2, 20, 24)
+    with torch.no_grad():
+        for block in (*track.decoders, *plain.decoders):
+            block[0].beta.fill_(0.5)
+            block[0].gamma.fill_(0.5)
+    assert torch.equal(track(img), plain(img))
+    out = track(img)
+    out.sum().backward()
+    assert all(layer.weight.grad.abs().sum() > 0 for layer in track.global_out)
+    with torch.no_grad():
+        for layer in track.global_out:
+            layer.weight.normal_(0.0, 0.5)
+        # The track sees the whole image: brightening the left half changes the right edge's maps.
+        other = img.clone()
+        other[..., :12] *= 4
+        change_track = (track(other) - track(img))[..., -2:].abs().max()
+        change_plain = (plain(other) - plain(img))[..., -2:].abs().max()
+    assert change_track > 2 * change_plain, (change_track, change_plain)
+    rebuilt = SVBRDFNet(**json.loads(json.dumps(track.config())))
+    rebuilt.load_state_dict(track.state_dict())
+    with torch.no_grad():
+        assert torch.equal(rebuilt(img), track(img))
+
+
+def test_shipped_model_loads_with_every_lever_off():
+    from reconstruct import load_model
+
+    model = load_model()
+    config = model.net.config()
+    assert (config["normal_output"], config["upsample_init"], config["global_track"]) == ("slopes", "default", False)
+    assert model.net.global_in is None
+    fresh = SVBRDFNet(**config)
+    assert list(fresh.state_dict()) == list(model.net.state_dict())
+    pred = model.predict(hdr_image(1, 32, 32) * 0.05)
+    assert_valid_svbrdf(pred)
+
+
+@pytest.mark.parametrize("bad", [{"normal_output": "free"}, {"upsample_init": "bilinear"},
+                                 {"global_track": "yes"}])
+def test_bad_lever_values_raise(bad):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        SVBRDFNet(**SMALL, **bad)

@@ -153,3 +153,78 @@ def test_cli_print_config_is_loadable(tmp_path):
     assert result.returncode == 0, result.stderr
     (tmp_path / "printed.toml").write_text(result.stdout)
     assert training.load_config(tmp_path / "printed.toml").steps == 7
+
+
+# --------------------------------------------------------------------- levers (all off by default)
+
+def test_shipped_and_ablation_configs_keep_every_lever_off(tmp_path):
+    defaults = training.TrainConfig()
+    for name in ("shipped.toml", "ablation.toml"):
+        config = training.load_config(ROOT / "configs" / name, {"out": str(tmp_path)})
+        for key in ("loss_balance", "render_loss_weight", "channels_last", "compile", "data_workers"):
+            assert getattr(config, key) == getattr(defaults, key), (name, key)
+        for key in ("normal_output", "upsample_init", "global_track"):
+            assert config.network[key] == defaults.network[key], (name, key)
+    assert (defaults.loss_balance, defaults.render_loss_weight, defaults.channels_last, defaults.compile,
+            defaults.data_workers) == ("none", 0.0, False, False, 0)
+
+
+def test_worker_batches_are_the_in_process_batches_and_resume_stays_exact(tmp_path):
+    prefetcher = training.BatchPrefetcher(1, ("procedural", 16, 0))
+    try:
+        for step in (0, 1, 2, 7, 8):  # 7: a step it did not queue, as after a resume
+            assert torch.equal(prefetcher.get(step, 4, 0, 1), training.batch_materials("procedural", 16, 0, step, 4))
+        assert sorted(prefetcher.pending) == [9, 10]  # depth 2 per worker, queued ahead
+    finally:
+        prefetcher.close()
+    plain = training.train(tiny_config(tmp_path / "plain", 4))
+    straight = training.train(tiny_config(tmp_path / "straight", 4, data_workers=1))
+    training.train(tiny_config(tmp_path / "resumed", 2, data_workers=1))
+    resumed = training.train(tiny_config(tmp_path / "resumed", 4, data_workers=1), resume=True)
+    assert straight.prefetcher is None  # closed at the end of train()
+    logs = [[r[:5] for r in read_log(tmp_path / name)] for name in ("plain", "straight", "resumed")]
+    assert logs[0] == logs[1] == logs[2]
+    for key, value in plain.net.state_dict().items():
+        assert torch.equal(value, straight.net.state_dict()[key]), key
+        assert torch.equal(value, resumed.net.state_dict()[key]), key
+
+
+def test_every_lever_on_trains_and_logs_the_rendering_loss(tmp_path):
+    network = {**TINY_NET, "normal_output": "height", "upsample_init": "icnr", "global_track": True}
+    config = tiny_config(tmp_path, 2, network=network, channels_last=True, loss_balance="log",
+                         render_loss_weight=0.5, critic=False)
+    trainer = training.Trainer(config)
+    before = {k: v.clone() for k, v in trainer.net.state_dict().items()}
+    assert trainer.net.intro.weight.is_contiguous(memory_format=torch.channels_last)
+    rows = [trainer.train_step() for _ in range(2)]
+    assert all(math.isfinite(r["loss"]) and r["render"] > 0 for r in rows)
+    assert all(not torch.equal(before[k], v) for k, v in trainer.net.state_dict().items()
+               if k.startswith(("global_in", "intro", "ending")))
+    assert math.isfinite(trainer.validate()["average"])
+    trainer.save_checkpoint()
+    again = training.Trainer(config)
+    again.load_checkpoint(tmp_path / "checkpoint.pt")
+    image = torch.rand(1, 3, 16, 16, generator=torch.Generator().manual_seed(0)) * 0.2
+    with torch.no_grad():
+        assert torch.equal(again.net(image), trainer.net(image))
+    model = load_model(tmp_path / "model.pt")
+    assert model.net.config()["normal_output"] == "height" and model.net.global_in is not None
+
+
+@pytest.mark.parametrize("bad, message", [
+    ({"data_workers": -1}, "data_workers"), ({"render_loss_weight": -1.0}, "render_loss_weight"),
+    ({"render_loss_weight": 1.0, "pattern": "point"}, "render_loss_weight"),
+    ({"loss_balance": "equal"}, "loss_balance"), ({"network": {"normal_output": "free"}}, "normal_output"),
+])
+def test_bad_lever_values_are_input_errors(tmp_path, bad, message):
+    with pytest.raises(InputError, match=message):
+        tiny_config(tmp_path, 1, **bad)
+
+
+@pytest.mark.slow
+def test_compiled_training_step_matches_eager(tmp_path):
+    eager = training.Trainer(tiny_config(tmp_path / "eager", 2, critic=False))
+    compiled = training.Trainer(tiny_config(tmp_path / "compiled", 2, critic=False, compile=True))
+    for _ in range(2):
+        a, b = eager.train_step(), compiled.train_step()
+        assert a["loss"] == pytest.approx(b["loss"], rel=1e-4)
