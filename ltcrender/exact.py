@@ -203,10 +203,11 @@ def _render_exact(svbrdf, pattern, setup, supersample, precision, kernel_name: s
     points_d = np.ascontiguousarray(world, dtype)
     out = np.empty((batch, 3, height, width), dtype)
     out_buf = runtime.empty_device(out.nbytes)
-    buffers = [runtime.to_device(a) for a in (maps_d, points_d, geom, emission)]
-    _launch(kernel_name, precision, batch * height * width, *buffers,
-            *(np.int32(n) for n in (batch, height, width, hp, wp, ss, wpad)), out_buf)
-    runtime.from_device(out_buf, out)
+    with runtime.Submission() as sub:
+        inputs = (sub.share(a) for a in (maps_d, points_d, geom, emission))
+        _launch(kernel_name, precision, batch * height * width, *inputs,
+                *(np.int32(n) for n in (batch, height, width, hp, wp, ss, wpad)), out_buf)
+        runtime.from_device(out_buf, out)
     return _output(out, svbrdf)
 
 
@@ -293,8 +294,8 @@ def render_point_light(svbrdf: torch.Tensor, light_position: Sequence[float], in
     maps_d = np.ascontiguousarray(maps, dtype)
     out = np.empty((batch, 3, height, width), dtype)
     out_buf = runtime.empty_device(out.nbytes)
-    buffers = [runtime.to_device(a) for a in (maps_d, points, geom)]
-    _launch("render_point", precision, batch * height * width, *buffers,
-            *(np.int32(n) for n in (batch, height, width)), out_buf)
-    runtime.from_device(out_buf, out)
+    with runtime.Submission() as sub:
+        _launch("render_point", precision, batch * height * width, *(sub.share(a) for a in (maps_d, points, geom)),
+                *(np.int32(n) for n in (batch, height, width)), out_buf)
+        runtime.from_device(out_buf, out)
     return _output(out, svbrdf)

@@ -126,6 +126,7 @@ def _pad_rows(a: np.ndarray, rows: int) -> np.ndarray:
 class _Kernels:
     """The fit's OpenCL kernels with the cell grid and the fixed samples resident on the device."""
 
+    @runtime.submitted
     def __init__(self, opts: FitOptions, cell_r: np.ndarray, cell_u: np.ndarray) -> None:
         import pyopencl as cl
 
@@ -161,6 +162,7 @@ class _Kernels:
     def _launch(self, name: str, global_size: int, *args) -> None:
         self.kernels[name](self.queue, (global_size,), (min(runtime.LOCAL_SIZE, global_size),), *args)
 
+    @runtime.submitted
     def moments(self, samples: int) -> np.ndarray:
         """[cells, 4]: norm, fresnel, average direction (x, z) of each cell's lobe."""
         cells = runtime.padded(self.n_cells)
@@ -173,6 +175,7 @@ class _Kernels:
         self.cell_fresnel = runtime.to_device(_pad_rows(moments[:, 1], cells).astype(self.real))
         return moments
 
+    @runtime.submitted
     def error(self, params: np.ndarray, cells: np.ndarray) -> np.ndarray:
         """Fit error of each candidate ``params[k]`` for cell ``cells[k]``."""
         import pyopencl as cl
@@ -196,6 +199,7 @@ class _Kernels:
         err = out.reshape(rows, self.blocks)[:k].sum(axis=1, dtype=np.float64) / self.samples**2
         return np.where(np.isfinite(err), err, np.inf)
 
+    @runtime.submitted
     def lobe_error(self, params: np.ndarray) -> np.ndarray:
         cells = runtime.padded(self.n_cells)  # a multiple of the local size: so is cells * blocks
         out = np.empty(cells * self.blocks, self.real)

@@ -197,7 +197,9 @@ class ForwardState:
 
 
 def build_pyramid(pattern: np.ndarray, precision: str = "float") -> tuple[object, object, np.ndarray]:
-    """The filtered pyramid of ``pattern [3, H, W]`` on the device: (buffer, levels buffer, layout)."""
+    """The filtered pyramid of ``pattern [3, H, W]`` on the device: (buffer, levels buffer, layout).
+
+    Call it inside a :class:`runtime.Submission` (its kernels are still queued when it returns)."""
     import pyopencl as cl
 
     rt = runtime.get_runtime()
@@ -215,9 +217,11 @@ def build_pyramid(pattern: np.ndarray, precision: str = "float") -> tuple[object
 
 def read_pyramid(pattern: np.ndarray, precision: str = "float") -> list[np.ndarray]:
     """Each level of the filtered pyramid of ``pattern`` as ``[3, H_k, W_k]`` arrays (for tests)."""
-    pyr, _, layout = build_pyramid(pattern, precision)
-    flat = np.empty(pyramid_size(layout), runtime.real_dtype(precision))
-    runtime.from_device(pyr, flat)
+    with runtime.Submission():
+        pyr, _, layout = build_pyramid(pattern, precision)
+        flat = np.empty(pyramid_size(layout), runtime.real_dtype(precision))
+        runtime.from_device(pyr, flat)
+    POOL.give(pyr)
     return [flat[off:off + 3 * w * h].reshape(3, h, w) for w, h, off in layout]
 
 
@@ -226,20 +230,20 @@ def forward(svbrdf: np.ndarray, pattern: np.ndarray, setup: CaptureSetup, table:
     """Render ``svbrdf [B, 10, H, W]`` under ``pattern [3, Hp, Wp]``: ``image [B, 3, H, W]``."""
     real = runtime.real_dtype(opts.precision)
     b, _, h, w = svbrdf.shape
-    pyr, levels, layout = build_pyramid(pattern, opts.precision)
-    maps = np.ascontiguousarray(svbrdf, real)
     image = np.empty((b, 3, h, w), real)
-    image_buf = POOL.take(image.nbytes)
     lanes = LANES[opts.precision]
     plane_pad = -(-h * w // lanes) * lanes
-    records = POOL.take(b * plane_pad * RECORD_STRIDE * real.itemsize)
-    _launch(_kernels(opts.precision)["ltc_render"], b * plane_pad // lanes,
-            runtime.to_device(maps), np.int32(b), np.int32(h), np.int32(w), np.int32(plane_pad), pyr, levels,
-            np.int32(len(layout)), np.int32(max(pattern.shape[1:])),
-            runtime.to_device(table.packed().astype(real)), np.int32(table.size),
-            runtime.to_device(scene_params(setup, opts).astype(real)), np.int32(FETCHES[opts.fetch]),
-            image_buf, records, local=RENDER_LOCAL_SIZE)
-    runtime.from_device(image_buf, image)  # blocking: the kernels before it are done
+    with runtime.Submission() as sub:
+        pyr, levels, layout = build_pyramid(pattern, opts.precision)
+        image_buf = POOL.take(image.nbytes)
+        records = POOL.take(b * plane_pad * RECORD_STRIDE * real.itemsize)
+        _launch(_kernels(opts.precision)["ltc_render"], b * plane_pad // lanes,
+                sub.share(np.ascontiguousarray(svbrdf, real)), np.int32(b), np.int32(h), np.int32(w),
+                np.int32(plane_pad), pyr, levels, np.int32(len(layout)), np.int32(max(pattern.shape[1:])),
+                table.device_buffer(opts.precision), np.int32(table.size),
+                runtime.to_device(scene_params(setup, opts).astype(real)), np.int32(FETCHES[opts.fetch]),
+                image_buf, records, local=RENDER_LOCAL_SIZE)
+        runtime.from_device(image_buf, image)
     POOL.give(pyr, image_buf)
     state = ForwardState(records, levels, layout, b, h * w, plane_pad, tuple(pattern.shape), opts)
     weakref.finalize(state, POOL.give, records)
@@ -255,18 +259,19 @@ def backward(state: ForwardState, grad_image: np.ndarray) -> np.ndarray:
     size = pyramid_size(layout)
     rt = runtime.get_runtime()
     parts = max(1, min(2 * rt.device.max_compute_units, PARTS_MAX_BYTES // (size * real.itemsize)))
-    partial = ZEROED_POOL.take(parts * size * real.itemsize, functools.partial(_clear, precision=opts.precision))
-    grad = POOL.take(size * real.itemsize)
-    _launch(k["fetch_backward_parts"], parts, runtime.to_device(np.ascontiguousarray(grad_image, real)),
-            state.records, np.int32(state.batch), np.int32(state.plane), np.int32(state.plane_pad), state.levels,
-            np.int32(len(layout)), np.int32(size), np.int32(opts.diffuse_gradient), np.int32(parts), partial,
-            local=1)  # one part per work-group, so that parts run on different cores
-    for level in range(len(layout) - 1, -1, -1):  # from the coarsest level down to the pattern
-        w, h, _ = layout[level]
-        _launch(k["pyramid_adjoint_parts"], 3 * int(h), grad, partial, np.int32(parts), np.int32(size),
-                state.levels, np.int32(len(layout)), np.int32(level))
     _, hp, wp = state.pattern_shape
-    out = runtime.from_device(grad, np.empty((3, hp, wp), real))  # level 0 leads the buffer; blocking
+    with runtime.Submission() as sub:
+        partial = ZEROED_POOL.take(parts * size * real.itemsize, functools.partial(_clear, precision=opts.precision))
+        grad = POOL.take(size * real.itemsize)
+        _launch(k["fetch_backward_parts"], parts, sub.share(np.ascontiguousarray(grad_image, real)),
+                state.records, np.int32(state.batch), np.int32(state.plane), np.int32(state.plane_pad),
+                state.levels, np.int32(len(layout)), np.int32(size), np.int32(opts.diffuse_gradient),
+                np.int32(parts), partial, local=1)  # one part per work-group, so that parts run on different cores
+        for level in range(len(layout) - 1, -1, -1):  # from the coarsest level down to the pattern
+            w, h, _ = layout[level]
+            _launch(k["pyramid_adjoint_parts"], 3 * int(h), grad, partial, np.int32(parts), np.int32(size),
+                    state.levels, np.int32(len(layout)), np.int32(level))
+        out = runtime.from_device(grad, np.empty((3, hp, wp), real))  # level 0 leads the buffer
     ZEROED_POOL.give(partial)  # every level was read, so all of it is zero again
     POOL.give(grad)
     return out

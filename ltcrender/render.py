@@ -115,7 +115,8 @@ def render(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | No
             the layout of CONVENTIONS section 2: unit normals, albedos and roughness in [0, 1].
             Never differentiated: a tensor that requires grad is refused.
         pattern: ``[3, Hp, Wp]`` float, CPU, values in [0, 1]; row 0 is the screen's +y edge,
-            column 0 its -x edge. With ``method="ltc"`` the result is differentiable in it.
+            column 0 its -x edge. With ``method="ltc"`` the result is differentiable in it;
+            ``method="exact"`` is not, and refuses a pattern that requires grad.
         setup: the capture geometry (``CaptureSetup()`` when None).
         method: ``"ltc"``, the online renderer of the paper (OpenCL); ``"exact"``, Eq. 1 by
             brute force over every screen texel (OpenCL, ``ltcrender.exact``).
@@ -135,8 +136,11 @@ def render(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | No
     if method == "exact":
         from .exact import render_exact
 
+        if pattern.requires_grad:
+            raise ValueError("pattern: requires grad, but method='exact' is not differentiable; use "
+                             "method='ltc', or pass pattern.detach() to render it as data")
         precision = options.precision if options else "float"
-        return render_exact(svbrdf, pattern.detach(), setup, supersample=supersample, precision=precision)
+        return render_exact(svbrdf, pattern, setup, supersample=supersample, precision=precision)
     if method != "ltc":
         raise ValueError(f"method: expected 'ltc' or 'exact', got {method!r}")
     options = options or ltc.LTCOptions()

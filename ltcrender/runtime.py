@@ -3,7 +3,8 @@
 The device is chosen once per process: ``LTCRENDER_DEVICE="platform substring[:device index]"``
 overrides; otherwise a PoCL platform is preferred, then any CPU, then anything. Programs are
 built once per (source, precision) and cached. ``precision="double"`` builds the same kernel
-source with ``real`` = ``double`` for gradient and precision checks.
+source with ``real`` = ``double`` for gradient and precision checks. Work is enqueued inside a
+:class:`Submission`, which serialises threads and keeps zero-copy host memory alive.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import functools
 import importlib.util
 import os
 import re
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,6 +30,11 @@ _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$', re.MULTILINE)
 # Work-group size used for every 1-D launch; global sizes are padded up to a multiple of it
 # (PoCL 3.1 has no non-uniform work-groups).
 LOCAL_SIZE = 64
+
+# Every host call that enqueues work holds this lock from its first enqueue to its last read: the
+# cached cl.Kernel objects set their arguments and then enqueue, so two threads sharing one kernel
+# would race, and the one in-order queue is shared by all of them.
+_QUEUE_LOCK = threading.RLock()
 
 
 def _cl():
@@ -82,9 +89,17 @@ def _pick_device(cl):
     return sorted(candidates, key=rank)[0][1]
 
 
-@functools.cache
 def get_runtime() -> Runtime:
-    """The process-wide runtime (created on first use)."""
+    """The process-wide runtime (created on first use, once even when threads race to it)."""
+    with _RUNTIME_LOCK:
+        return _make_runtime()
+
+
+_RUNTIME_LOCK = threading.Lock()
+
+
+@functools.cache
+def _make_runtime() -> Runtime:
     cl = _cl()
     device = _pick_device(cl)
     context = cl.Context([device])
@@ -119,9 +134,14 @@ def kernel_source(name: str) -> str:
     return expand(name)
 
 
-@functools.cache
 def get_program(name: str, precision: str = "float", defines: tuple[tuple[str, str], ...] = ()):
     """Build ``kernels/<name>`` once per (name, precision, defines) and cache it."""
+    with _QUEUE_LOCK:  # built once even when threads race to it
+        return _build_program(name, precision, defines)
+
+
+@functools.cache
+def _build_program(name: str, precision: str, defines: tuple[tuple[str, str], ...]):
     if precision not in ("float", "double"):
         raise ValueError(f"precision: expected 'float' or 'double', got {precision!r}")
     cl = _cl()
@@ -148,20 +168,74 @@ def padded(n: int, local: int = LOCAL_SIZE) -> int:
     return max(local, -(-n // local) * local)
 
 
-def to_device(array: np.ndarray, writable: bool = False):
-    """A buffer over ``array``; zero-copy (USE_HOST_PTR) where the device shares host memory.
+def _host_array(array: np.ndarray) -> np.ndarray:
+    array = np.ascontiguousarray(array)
+    return np.zeros(1, dtype=array.dtype) if array.nbytes == 0 else array
 
-    With USE_HOST_PTR the caller must keep ``array`` alive and contiguous while the buffer is used.
+
+def to_device(array: np.ndarray, writable: bool = False):
+    """A device-owned copy of ``array`` (COPY_HOST_PTR): the host array may go at once.
+
+    For buffers that outlive one call (tables, layouts, fit constants) and small per-call inputs.
+    Large per-call inputs go through :meth:`Submission.share` (zero-copy where possible).
     """
     cl = _cl()
-    rt = get_runtime()
-    array = np.ascontiguousarray(array)
     flags = cl.mem_flags.READ_WRITE if writable else cl.mem_flags.READ_ONLY
-    if array.nbytes == 0:
-        array = np.zeros(1, dtype=array.dtype)
-    if rt.host_unified:
-        return cl.Buffer(rt.context, flags | cl.mem_flags.USE_HOST_PTR, hostbuf=array)
-    return cl.Buffer(rt.context, flags | cl.mem_flags.COPY_HOST_PTR, hostbuf=array)
+    return cl.Buffer(get_runtime().context, flags | cl.mem_flags.COPY_HOST_PTR, hostbuf=_host_array(array))
+
+
+class Submission:
+    """The commands of one host call on the shared queue, as a context manager.
+
+    On entry it takes the queue lock (calls from several threads run one after the other). Host
+    arrays behind zero-copy buffers (:meth:`share`) and any object passed to :meth:`keep` stay
+    alive until the exit, which first waits for the queue to finish: a zero-copy buffer's memory
+    is the numpy array's own, and the kernel reads it when it runs, not when it is enqueued. ::
+
+        with runtime.Submission() as sub:
+            kernel(queue, ..., sub.share(maps), ...)
+            runtime.from_device(out_buf, out)
+    """
+
+    def __enter__(self) -> Submission:
+        _QUEUE_LOCK.acquire()
+        self._kept: list = []
+        return self
+
+    def share(self, array: np.ndarray, writable: bool = False):
+        """A buffer over ``array``: zero-copy (USE_HOST_PTR) where the device shares host memory,
+        else a copy; valid until the submission ends."""
+        cl = _cl()
+        rt = get_runtime()
+        array = _host_array(array)
+        flags = cl.mem_flags.READ_WRITE if writable else cl.mem_flags.READ_ONLY
+        flags |= cl.mem_flags.USE_HOST_PTR if rt.host_unified else cl.mem_flags.COPY_HOST_PTR
+        buffer = cl.Buffer(rt.context, flags, hostbuf=array)
+        self._kept += [array, buffer]
+        return buffer
+
+    def keep(self, *objects) -> None:
+        """Keep ``objects`` (host arrays, buffers) alive until the submission ends."""
+        self._kept.extend(objects)
+
+    def __exit__(self, *exc) -> None:
+        try:
+            get_runtime().queue.finish()
+        finally:
+            self._kept.clear()
+            _QUEUE_LOCK.release()
+
+
+def submitted(method):
+    """Run ``method`` inside one :class:`Submission` (for objects that own cached kernels and
+    device buffers reused between calls)."""
+
+    @functools.wraps(method)
+    def wrapper(*args, **kwargs):
+        with Submission():
+            return method(*args, **kwargs)
+
+    return wrapper
 
 
 def empty_device(nbytes: int):

@@ -51,6 +51,8 @@ class LTCTable:
     fit_error: np.ndarray  # [N, N]
     masking: str = "height-correlated"
     metadata: dict[str, str] = field(default_factory=dict)
+    # precision -> (packed bytes, device buffer): see device_buffer
+    _device_buffers: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def size(self) -> int:
@@ -82,6 +84,18 @@ class LTCTable:
         m = self.m_inv
         cols = [m[..., 0, 0], m[..., 0, 2], m[..., 2, 0], m[..., 2, 2], self.norm, self.fresnel]
         return np.stack(cols, -1).reshape(-1, TABLE_STRIDE).astype(np.float32)
+
+    def device_buffer(self, precision: str = "float"):
+        """:meth:`packed` on the OpenCL device in the kernels' ``real`` type: a device-owned copy,
+        made once per precision and again only when the table's values have changed."""
+        from . import runtime
+
+        packed = self.packed().astype(runtime.real_dtype(precision))
+        key = packed.tobytes()
+        cached = self._device_buffers.get(precision)
+        if cached is None or cached[0] != key:
+            cached = self._device_buffers[precision] = (key, runtime.to_device(packed))
+        return cached[1]
 
     # ---------------------------------------------------------------- files
     def save(self, path: str | os.PathLike) -> None:

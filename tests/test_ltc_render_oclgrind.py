@@ -105,6 +105,8 @@ SHIM = textwrap.dedent(
         _empty_device, _to_device = _runtime.empty_device, _runtime.to_device
         _runtime.empty_device = lambda *a, **k: keep(_empty_device(*a, **k))
         _runtime.to_device = lambda *a, **k: keep(_to_device(*a, **k))
+        _share = _runtime.Submission.share
+        _runtime.Submission.share = lambda self, *a, **k: keep(_share(self, *a, **k))
     '''
 )
 

@@ -72,6 +72,8 @@ SHIM = textwrap.dedent(
 
     _runtime.empty_device = lambda *a, **k: _keep(_empty_device(*a, **k))
     _runtime.to_device = lambda *a, **k: _keep(_to_device(*a, **k))
+    _share = _runtime.Submission.share
+    _runtime.Submission.share = lambda self, *a, **k: _keep(_share(self, *a, **k))
     '''
 )
 
