@@ -18,7 +18,9 @@ EXAMPLE = """orientation:
 example:
   svbrdf-pattern --screen-px 1536x2048 --screen-cm 14.7 --out ipad_pattern
       writes ipad_pattern.png and ipad_pattern.html (open the page on the display, tap it
-      for full screen) and prints where to put display, camera and sample
+      for full screen: it shows the pattern pixel for pixel, never scaled to the window, locks
+      the orientation where the browser allows, and says on screen when the display cannot show
+      it at its planned size) and prints where to put display, camera and sample
   svbrdf-pattern --model runs/shipped/model.pt --screen-px 2048x1536 --align camera
 """
 
@@ -81,8 +83,10 @@ def instructions(plan, model_path: str, png: str, html: str) -> list[str]:
     size = f"{box.side} px" + (f" = {plan.cm_per_l:.1f} cm" if plan.cm_per_l is not None else "")
     lines = [
         f"model: {model_path}",
-        f"wrote {png} ({box.width}x{box.height}, sRGB 8-bit) and {html} (open it on the display, tap for "
-        "full screen)",
+        f"wrote {png} ({box.width}x{box.height}, sRGB 8-bit) and {html}: open the page on the display and tap",
+        f"  for full screen. It shows the picture pixel for pixel ({box.width}x{box.height} device pixels, never "
+        "scaled) and",
+        "  says on screen when it cannot: another screen size, the display turned, or not full screen.",
         "",
         "The picture is the pattern MIRRORED LEFT-RIGHT: the pattern is defined as seen from above through",
         "the screen, the display is seen from below. Do not flip or rotate it on the display.",

@@ -44,8 +44,8 @@ from ltcrender.geometry import CaptureSetup
 
 from .encoding import linear_to_srgb
 
-__all__ = ["ALIGNMENTS", "DisplayLayout", "layout", "display_image", "display_frame", "html_page", "CapturePlan",
-           "capture_plan"]
+__all__ = ["ALIGNMENTS", "DisplayLayout", "layout", "display_image", "display_frame", "html_page", "png_size",
+           "CapturePlan", "capture_plan"]
 
 ALIGNMENTS = ("centre", "camera")
 
@@ -117,13 +117,28 @@ def display_frame(setup: CaptureSetup, width: int, height: int,
     return origin, right * pitch, down * pitch
 
 
+def png_size(png: bytes) -> tuple[int, int]:
+    """``(width, height)`` in pixels from a PNG's header."""
+    if len(png) < 24 or png[:8] != b"\x89PNG\r\n\x1a\n" or png[12:16] != b"IHDR":
+        raise ValueError("not a PNG file")
+    return int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
+
+
 def html_page(png: bytes, title: str = "SVBRDF capture pattern") -> str:
-    """One self-contained HTML page showing ``png`` (embedded as a data URI) on black, filling
-    the screen; a tap or click asks for full screen (and keeps the screen awake where allowed).
-    A content-security policy forbids every network fetch."""
+    """One self-contained HTML page that shows ``png`` (embedded as a data URI) on black at its
+    own pixel size: one image pixel per device pixel (CSS size = pixels / devicePixelRatio),
+    centred and never scaled to the window, since the capture geometry is in units of the lit
+    square's physical size. When the screen cannot show it so, a message over the pattern says
+    why and what to do: the screen has another resolution, the display is turned, or the page is
+    not full screen (browser bars hide part of it). A tap asks for full screen, then locks the
+    orientation where the browser allows (``screen.orientation.lock``) and keeps the screen
+    awake. ``window.patternLayout()`` returns what was drawn (for tests). A content-security
+    policy forbids every network fetch."""
+    width, height = png_size(png)
     data = base64.b64encode(png).decode("ascii")
     csp = "default-src 'none'; img-src data:; style-src 'unsafe-inline'; script-src 'unsafe-inline'"
     viewport = "width=device-width, initial-scale=1, maximum-scale=1, user-scalable=no, viewport-fit=cover"
+    orientation = "landscape" if width > height else "portrait" if height > width else ""
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head>
@@ -134,22 +149,96 @@ def html_page(png: bytes, title: str = "SVBRDF capture pattern") -> str:
 <title>{title}</title>
 <style>
 html, body {{ margin: 0; padding: 0; width: 100%; height: 100%; background: #000; overflow: hidden; cursor: none; }}
-img {{ position: fixed; inset: 0; width: 100vw; height: 100vh; object-fit: contain; display: block; }}
+#pattern {{ position: fixed; display: block; max-width: none; max-height: none; image-rendering: pixelated; }}
+#problem {{ position: fixed; left: 50%; top: 50%; transform: translate(-50%, -50%); width: min(80vw, 36em);
+  padding: 1em 1.2em; background: #b00000; color: #fff; font: 600 20px/1.35 sans-serif; text-align: center;
+  border: 3px solid #fff; border-radius: 8px; cursor: default; }}
+#problem[hidden] {{ display: none; }}
+#problem small {{ display: block; margin-top: 0.6em; font-weight: 400; font-size: 16px; }}
 </style>
 </head>
 <body>
-<img id="pattern" alt="capture pattern" src="data:image/png;base64,{data}">
+<img id="pattern" alt="capture pattern" width="{width}" height="{height}" src="data:image/png;base64,{data}">
+<div id="problem" role="alert" hidden></div>
 <script>
+var PLANNED_W = {width}, PLANNED_H = {height}, ORIENTATION = "{orientation}";
+var state = {{}};
+
+function near(a, b, dpr) {{ return Math.abs(a - b) <= Math.max(2, Math.ceil(dpr)); }}
+
+function layout() {{
+  var dpr = window.devicePixelRatio || 1;
+  var img = document.getElementById("pattern");
+  // One image pixel per device pixel, placed on whole device pixels: never scaled to the window.
+  var vw = Math.round(window.innerWidth * dpr), vh = Math.round(window.innerHeight * dpr);
+  var left = Math.round((vw - PLANNED_W) / 2), top = Math.round((vh - PLANNED_H) / 2);
+  img.style.width = (PLANNED_W / dpr) + "px";
+  img.style.height = (PLANNED_H / dpr) + "px";
+  img.style.left = (left / dpr) + "px";
+  img.style.top = (top / dpr) + "px";
+  // iOS reports the screen in portrait whichever way the display is turned: compare both ways.
+  var sw = Math.round(screen.width * dpr), sh = Math.round(screen.height * dpr);
+  var sameScreen = (near(sw, PLANNED_W, dpr) && near(sh, PLANNED_H, dpr)) ||
+                   (near(sw, PLANNED_H, dpr) && near(sh, PLANNED_W, dpr));
+  var problem = "", hint = "";
+  if (!sameScreen) {{
+    problem = "This pattern was made for a " + PLANNED_W + " x " + PLANNED_H + " pixel screen; this screen has " +
+              sw + " x " + sh + " pixels, so the lit square would not have its planned size.";
+    hint = "Make the pattern for this screen: svbrdf-pattern --screen-px " + Math.max(sw, sh) + "x" +
+           Math.min(sw, sh) + " or " + Math.min(sw, sh) + "x" + Math.max(sw, sh) + " (as the picture will be shown).";
+  }} else if (ORIENTATION && (vw > vh ? "landscape" : "portrait") !== ORIENTATION && vw !== vh) {{
+    problem = "Wrong orientation: turn the display to " + ORIENTATION + " (" + PLANNED_W + " x " + PLANNED_H +
+              " pixels as shown).";
+    hint = "Lock the screen's rotation, then tap for full screen.";
+  }} else if (!near(vw, PLANNED_W, dpr) || !near(vh, PLANNED_H, dpr)) {{
+    problem = "Not full screen: only " + vw + " x " + vh + " of the pattern's " + PLANNED_W + " x " + PLANNED_H +
+              " pixels are visible.";
+    hint = "Tap for full screen (or add the page to the home screen and open it from there).";
+  }}
+  var box = document.getElementById("problem");
+  box.hidden = !problem;
+  box.innerHTML = "";
+  if (problem) {{
+    box.appendChild(document.createTextNode(problem + " Do not take the photo."));
+    var small = document.createElement("small");
+    small.textContent = hint;
+    box.appendChild(small);
+  }}
+  var rect = img.getBoundingClientRect();
+  state = {{ planned: [PLANNED_W, PLANNED_H], drawn: [Math.round(rect.width * dpr), Math.round(rect.height * dpr)],
+            origin: [Math.round(rect.left * dpr), Math.round(rect.top * dpr)], viewport: [vw, vh],
+            screen: [sw, sh], devicePixelRatio: dpr, ok: !problem, problem: problem, hint: hint }};
+  document.body.setAttribute("data-ok", problem ? "no" : "yes");
+}}
+
+function lockOrientation() {{
+  var o = screen.orientation;
+  if (!ORIENTATION || !o || !o.lock) return;
+  var type = o.type && o.type.indexOf(ORIENTATION) === 0 ? o.type : ORIENTATION + "-primary";
+  try {{ o.lock(type).catch(function () {{}}); }} catch (e) {{}}
+}}
+
 function goFullScreen() {{
   var el = document.documentElement;
   var request = el.requestFullscreen || el.webkitRequestFullscreen || el.msRequestFullscreen;
   if (request && !(document.fullscreenElement || document.webkitFullscreenElement)) {{
-    try {{ request.call(el); }} catch (e) {{}}
+    try {{
+      var done = request.call(el);
+      if (done && done.then) done.then(lockOrientation, function () {{}});
+    }} catch (e) {{}}
+  }} else {{
+    lockOrientation();
   }}
   if (navigator.wakeLock) {{ navigator.wakeLock.request("screen").catch(function () {{}}); }}
 }}
+
+window.patternLayout = function () {{ layout(); return state; }};
+["resize", "orientationchange"].forEach(function (e) {{ window.addEventListener(e, layout); }});
+["fullscreenchange", "webkitfullscreenchange"].forEach(function (e) {{ document.addEventListener(e, layout); }});
+if (screen.orientation) screen.orientation.addEventListener("change", layout);
 document.addEventListener("click", goFullScreen);
 document.addEventListener("touchend", goFullScreen);
+layout();
 </script>
 </body>
 </html>

@@ -7,6 +7,7 @@ import re
 import subprocess
 import sys
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -18,7 +19,7 @@ from reconstruct.encoding import linear_to_srgb
 from reconstruct.imageio import read_image
 from reconstruct.model import ReconstructionModel
 from reconstruct.network import SVBRDFNet
-from reconstruct.pattern_display import capture_plan, display_frame, display_image, html_page, layout
+from reconstruct.pattern_display import capture_plan, display_frame, display_image, html_page, layout, png_size
 
 P = 8  # pattern texels per side
 
@@ -125,13 +126,111 @@ def test_letterbox_and_encoding():
 
 
 def test_html_page_embeds_the_png_and_fetches_nothing():
-    png = b"\x89PNG\r\n\x1a\nnot really"
+    png = cv2.imencode(".png", np.zeros((7, 5, 3), np.uint8))[1].tobytes()
+    assert png_size(png) == (5, 7)
     page = html_page(png)
     uris = re.findall(r'src="([^"]*)"', page)
     assert len(uris) == 1 and uris[0].startswith("data:image/png;base64,")
     assert base64.b64decode(uris[0].split(",", 1)[1]) == png
     assert "http://" not in page and "https://" not in page and "<link" not in page
     assert "default-src 'none'" in page and "background: #000" in page and "requestFullscreen" in page
+    assert "PLANNED_W = 5, PLANNED_H = 7" in page and "screen.orientation" in page and "object-fit" not in page
+    with pytest.raises(ValueError, match="PNG"):
+        html_page(b"\x89PNG\r\n\x1a\nnot really")
+
+
+# ----------------------------------------------------------------------------- the page in a browser
+GREEN = (50, 150, 100)  # x, y and side in device pixels of a green square on the test picture
+
+
+def marked_picture(width: int, height: int) -> bytes:
+    """Black with a one-pixel white border and a green square: its extents in a screenshot give
+    the drawn size and scale."""
+    image = np.zeros((height, width, 3), np.uint8)
+    image[[0, -1], :] = image[:, [0, -1]] = 255
+    x, y, side = GREEN
+    image[y:y + side, x:x + side] = (0, 255, 0)  # BGR
+    return cv2.imencode(".png", image)[1].tobytes()
+
+
+def extents(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    """(x0, y0, width, height) of the True pixels."""
+    rows, cols = np.nonzero(mask)
+    if not len(rows):
+        return None
+    return int(cols.min()), int(rows.min()), int(cols.max() - cols.min() + 1), int(rows.max() - rows.min() + 1)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from chromium import Chromium
+
+    instance = Chromium.start()
+    if instance is None:
+        pytest.skip("no Chromium installed (apt-get install chromium)")
+    with instance:
+        yield instance
+
+
+# planned picture (device pixels), screen (CSS pixels), devicePixelRatio, viewport (CSS pixels), problem
+BROWSER_CASES = {
+    "full-screen": ((600, 800), (600, 800), 1.0, (600, 800), None),
+    "full-screen-dpr2": ((1000, 1400), (500, 700), 2.0, (500, 700), None),
+    "full-screen-dpr1.5": ((900, 1200), (600, 800), 1.5, (600, 800), None),
+    "browser-bar": ((600, 800), (600, 800), 1.0, (600, 744), "Not full screen"),
+    "browser-bar-dpr2": ((1000, 1400), (500, 700), 2.0, (500, 650), "Not full screen"),
+    "turned": ((600, 800), (800, 600), 1.0, (800, 600), "Wrong orientation"),
+    "other-screen": ((600, 800), (768, 1024), 1.0, (768, 1024), "made for a 600 x 800 pixel screen"),
+    "other-screen-density": ((600, 800), (600, 800), 2.0, (600, 800), "this screen has 1200 x 1600"),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", list(BROWSER_CASES))
+def test_the_page_shows_the_pattern_pixel_for_pixel_and_says_when_it_cannot(browser, tmp_path, case):
+    (width, height), screen, dpr, (vw, vh), problem = BROWSER_CASES[case]
+    page = tmp_path / "page.html"
+    page.write_text(html_page(marked_picture(width, height)))
+    browser.emulate(vw, vh, dpr, screen)
+    browser.load(page.as_uri())
+    state = browser.evaluate("patternLayout()")
+    shot_png = browser.screenshot()  # as the user sees it, message and all
+    (tmp_path / f"{case}.png").write_bytes(shot_png)
+    with_message = cv2.imdecode(np.frombuffer(shot_png, np.uint8), cv2.IMREAD_COLOR).astype(int)
+    browser.evaluate("document.getElementById('problem').hidden = true")  # the picture alone
+    picture_png = browser.screenshot()
+    (tmp_path / f"{case}-picture.png").write_bytes(picture_png)
+    shot = cv2.imdecode(np.frombuffer(picture_png, np.uint8), cv2.IMREAD_COLOR).astype(int)
+    device_w, device_h = round(vw * dpr), round(vh * dpr)
+    assert shot.shape[:2] == with_message.shape[:2] == (device_h, device_w)
+    # Whatever the window, the picture is drawn at its planned size in device pixels, centred.
+    assert state["drawn"] == [width, height] and state["viewport"] == [device_w, device_h]
+    left, top = round((device_w - width) / 2), round((device_h - height) / 2)
+    assert state["origin"] == [left, top]
+    x, y, side = GREEN
+    green = (shot[..., 1] > 200) & (shot[..., 0] < 60) & (shot[..., 2] < 60)
+    assert extents(green) == (left + x, top + y, side, side)  # not scaled: 100 device pixels wide
+    red_box = (with_message[..., 2] > 150) & (with_message[..., 1] < 40) & (with_message[..., 0] < 40)
+    if problem is None:
+        assert state["ok"] and state["problem"] == "" and not red_box.any()
+        assert (with_message == shot).all()
+        white = (shot > 200).all(axis=2)
+        assert extents(white) == (0, 0, width, height)  # the border fills the screen exactly
+        assert white[0].all() and white[-1].all() and white[:, 0].all() and white[:, -1].all()
+    else:
+        assert not state["ok"] and problem in state["problem"], state
+        assert red_box.sum() > 0.02 * device_w * device_h  # the message is on screen
+
+
+def test_the_page_follows_a_window_that_changes(browser, tmp_path):
+    page = tmp_path / "page.html"
+    page.write_text(html_page(marked_picture(600, 800)))
+    browser.emulate(600, 800, 1.0, (600, 800))
+    browser.load(page.as_uri())
+    assert browser.evaluate("patternLayout().ok") is True
+    browser.emulate(600, 744, 1.0, (600, 800))  # the browser's bar comes back
+    state = browser.evaluate("patternLayout()")
+    assert not state["ok"] and state["drawn"] == [600, 800] and "Not full screen" in state["problem"]
 
 
 def test_capture_plan_numbers():
