@@ -37,11 +37,10 @@ import numpy as np
 import torch
 
 from . import runtime
+from .checks import check_pattern, check_svbrdf
 from .geometry import CaptureSetup
 
-SVBRDF_CHANNELS = 10
 ALPHA_MIN = 2.5e-3  # kernels/brdf.h
-NORMAL_TOLERANCE = 1e-3  # | |n| - 1 | allowed
 AUTO_SUPERSAMPLE_MAX = 8
 AUTO_SPACING_FRACTION = 1.0 / 3.0  # sub-sample spacing / lobe width
 SUPERSAMPLE_MAX = 64
@@ -68,32 +67,13 @@ def _as_array(name: str, value, ndim: int) -> np.ndarray:
 
 
 def _check_svbrdf(svbrdf) -> np.ndarray:
-    a = _as_array("svbrdf", svbrdf, 4)
-    if a.shape[1] != SVBRDF_CHANNELS:
-        raise ValueError(f"svbrdf: expected {SVBRDF_CHANNELS} channels in [B, 10, H, W], got shape {a.shape}")
-    length = np.sqrt(np.sum(a[:, 0:3] ** 2, axis=1))
-    if np.any(length < 1e-6):
-        b, i, j = np.argwhere(length < 1e-6)[0]
-        raise ValueError(f"svbrdf: normal of zero length at batch {b}, pixel ({i}, {j})")
-    bad = np.abs(length - 1) > NORMAL_TOLERANCE
-    if np.any(bad):
-        b, i, j = np.argwhere(bad)[0]
-        raise ValueError(f"svbrdf: normals must be unit length within {NORMAL_TOLERANCE}; "
-                         f"|n| = {length[b, i, j]:.6g} at batch {b}, pixel ({i}, {j})")
-    for name, sl in (("diffuse albedo", slice(3, 6)), ("roughness", slice(6, 7)), ("specular albedo", slice(7, 10))):
-        part = a[:, sl]
-        if part.min() < 0 or part.max() > 1:
-            raise ValueError(f"svbrdf: {name} must lie in [0, 1], got [{part.min():.6g}, {part.max():.6g}]")
-    return a
+    check_svbrdf(svbrdf)
+    return _as_array("svbrdf", svbrdf, 4)
 
 
 def _check_pattern(pattern) -> np.ndarray:
-    p = _as_array("pattern", pattern, 3)
-    if p.shape[0] != 3:
-        raise ValueError(f"pattern: expected shape [3, Hp, Wp], got {p.shape}")
-    if p.min() < 0 or p.max() > 1:
-        raise ValueError(f"pattern: values must lie in [0, 1], got [{p.min():.6g}, {p.max():.6g}]")
-    return p
+    check_pattern(pattern)
+    return _as_array("pattern", pattern, 3)
 
 
 def _check_setup(setup) -> CaptureSetup:

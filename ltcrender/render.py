@@ -9,14 +9,12 @@ from __future__ import annotations
 
 import functools
 
-import numpy as np
 import torch
 
 from . import ltc
+from .checks import check_pattern, check_svbrdf
 from .geometry import CaptureSetup
 from .tables import LTCTable
-
-NORMAL_TOLERANCE = 1e-3  # |n| must be 1 within this
 
 
 @functools.cache
@@ -38,71 +36,6 @@ class _LTCRender(torch.autograd.Function):
     def backward(ctx, grad_image):  # type: ignore[override]
         grad = ltc.backward(ctx.state, grad_image.detach().contiguous().numpy())
         return torch.from_numpy(grad), None, None, None, None
-
-
-def _as_numpy(t: torch.Tensor) -> np.ndarray | None:
-    """A CPU float tensor's array (no copy), else None."""
-    if t.device.type != "cpu" or t.dtype not in (torch.float32, torch.float64):
-        return None
-    return t.detach().numpy()
-
-
-def _svbrdf_surely_valid(svbrdf: torch.Tensor) -> bool:
-    """A fast single pass of numpy reductions that only says True where the full checks of
-    check_svbrdf must pass: channels 3:10 in [0, 1] and squared normal lengths well inside the
-    tolerance (a margin of 1e-6 of it covers the rounding of the lengths). NaN propagates through
-    the minima and maxima, and infinities leave the ranges, so both fail here too."""
-    a = _as_numpy(svbrdf)
-    if a is None:
-        return False
-    rest = a[:, 3:10]
-    if not (rest.min() >= 0 and rest.max() <= 1):
-        return False
-    n = a[:, 0:3]
-    sq = n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1] + n[:, 2] * n[:, 2]
-    tol = NORMAL_TOLERANCE * (1 - 1e-6)
-    return bool((1 - tol) ** 2 <= sq.min() and sq.max() <= (1 + tol) ** 2)
-
-
-def check_svbrdf(svbrdf: torch.Tensor, name: str = "svbrdf") -> None:
-    """Raise ValueError unless ``svbrdf`` is a finite [B, 10, H, W] map stack with unit normals
-    and albedos and roughness in [0, 1]."""
-    if not isinstance(svbrdf, torch.Tensor):
-        raise ValueError(f"{name}: expected a torch.Tensor, got {type(svbrdf).__name__}")
-    if svbrdf.dim() != 4 or svbrdf.shape[1] != 10:
-        raise ValueError(f"{name}: expected shape [B, 10, H, W], got {list(svbrdf.shape)}")
-    if svbrdf.numel() == 0:
-        raise ValueError(f"{name}: is empty ({list(svbrdf.shape)})")
-    if not svbrdf.dtype.is_floating_point:
-        raise ValueError(f"{name}: expected a floating-point tensor, got {svbrdf.dtype}")
-    if _svbrdf_surely_valid(svbrdf):  # the common case, without the passes below
-        return
-    if not torch.isfinite(svbrdf).all():
-        raise ValueError(f"{name}: contains NaN or infinite values")
-    length = svbrdf[:, 0:3].norm(dim=1)
-    if (length - 1).abs().max() > NORMAL_TOLERANCE:
-        raise ValueError(f"{name}: normals (channels 0:3) must have unit length, found lengths "
-                         f"from {length.min().item():.4g} to {length.max().item():.4g}")
-    rest = svbrdf[:, 3:10]
-    if rest.min() < 0 or rest.max() > 1:
-        raise ValueError(f"{name}: albedos and roughness (channels 3:10) must lie in [0, 1]")
-
-
-def check_pattern(pattern: torch.Tensor, name: str = "pattern") -> None:
-    if not isinstance(pattern, torch.Tensor):
-        raise ValueError(f"{name}: expected a torch.Tensor, got {type(pattern).__name__}")
-    if pattern.dim() != 3 or pattern.shape[0] != 3 or min(pattern.shape[1:]) < 1:
-        raise ValueError(f"{name}: expected shape [3, Hp, Wp], got {list(pattern.shape)}")
-    if not pattern.dtype.is_floating_point:
-        raise ValueError(f"{name}: expected a floating-point tensor, got {pattern.dtype}")
-    a = _as_numpy(pattern)
-    if a is not None and a.min() >= 0 and a.max() <= 1:  # also finite: NaN propagates to min and max
-        return
-    if not torch.isfinite(pattern).all():
-        raise ValueError(f"{name}: contains NaN or infinite values")
-    if pattern.min() < 0 or pattern.max() > 1:
-        raise ValueError(f"{name}: values must lie in [0, 1], found {pattern.min().item():.4g} "
-                         f"to {pattern.max().item():.4g}")
 
 
 def render(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | None = None,
@@ -128,6 +61,9 @@ def render(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | No
         ``[B, 3, H, W]`` linear radiance, float32 (float64 for the double build).
     """
     setup = setup or CaptureSetup()
+    for name, value in (("svbrdf", svbrdf), ("pattern", pattern)):
+        if not isinstance(value, torch.Tensor):
+            raise ValueError(f"{name}: expected a torch.Tensor, got {type(value).__name__}")
     check_svbrdf(svbrdf)
     check_pattern(pattern)
     if svbrdf.requires_grad:
