@@ -7,9 +7,18 @@ blocks 2-2-4-8, 12 middle, 2-2-2-2; the paper follows Chen et al. without naming
 trainer's own split (data, renderer, network, critic) puts the renderer's backward pass inside
 "network", because one ``backward()`` runs both; it is therefore also timed alone, on the same
 batch. The last column is the paper's schedule (400,000 iterations, Sec. 4.1) at the measured rate.
+
+The throughput levers of ``svbrdf-train`` (``threads``, ``channels_last``, ``compile``,
+``data_workers``; none changes what a step computes) are timed side by side at the shipped config:
+one trainer per combination, all built first, then ``--rounds`` rounds in which each trainer runs
+a block of ``--block`` consecutive steps, timing all but the first of each block (whose batch a
+data worker made while another trainer ran). Interleaving puts every variant under the same
+background load, which on this shared machine moves single timings by a factor of several; the
+table holds the median step. ``torch.compile``'s first step (compilation) is timed apart.
 Writes the ``<!-- train -->`` section of BENCHMARKS.md.
 
-    python benchmarks/bench_train.py [--steps 6] [--warmup 2] [--threads 2]
+    python benchmarks/bench_train.py [--steps 6] [--warmup 2] [--threads 2] [--rounds 4] [--block 3]
+    python benchmarks/bench_train.py --part levers      # the levers' table alone
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -36,6 +46,16 @@ PAPER_BATCH = 6
 PAPER_SIZE = 256
 NAFNET_WIDTH32 = {"width": 32, "enc_blocks": [2, 2, 4, 8], "middle_blocks": 12, "dec_blocks": [2, 2, 2, 2]}
 SPLIT = ("data", "render", "network", "critic")
+# Combinations of the throughput levers timed side by side (the first is the shipped config as is).
+LEVERS = [
+    ("shipped config (levers off)", {}),
+    ("threads 1", {"threads": 1}),
+    ("data_workers 1", {"data_workers": 1}),
+    ("channels_last", {"channels_last": True}),
+    ("channels_last, data_workers 1", {"channels_last": True, "data_workers": 1}),
+    ("channels_last, compile", {"channels_last": True, "compile": True}),
+    ("channels_last, compile, data_workers 1", {"channels_last": True, "compile": True, "data_workers": 1}),
+]
 
 
 def settings(shipped) -> list[tuple[str, object]]:
@@ -78,22 +98,89 @@ def measure(config, steps: int, warmup: int) -> dict:
             "parameters": sum(p.numel() for p in trainer.net.parameters())}
 
 
+def measure_levers(shipped, threads: int, rounds: int, block: int, warmup: int) -> list[tuple[str, dict]]:
+    """Median seconds per step of each combination of ``LEVERS``, interleaved (module docstring)."""
+    trainers = []
+    for name, changes in LEVERS:
+        config = dataclasses.replace(shipped, **{**changes, "out": os.path.join(shipped.out, f"lever{len(trainers)}")})
+        torch.set_num_threads(config.threads or threads)
+        trainer = Trainer(config)
+        start = time.perf_counter()
+        trainer.train_step()  # compilation, the data workers' start, program builds
+        first = time.perf_counter() - start
+        for _ in range(warmup):
+            trainer.train_step()
+        trainers.append((name, config, trainer, first))
+        print(f"{name}: first step {first:.1f} s", flush=True)
+    times: dict[str, list[float]] = {name: [] for name, *_ in trainers}
+    try:
+        for _ in range(rounds):
+            for name, config, trainer, _ in trainers:
+                torch.set_num_threads(config.threads or threads)
+                for k in range(block):
+                    start = time.perf_counter()
+                    trainer.train_step()
+                    if k:
+                        times[name].append(time.perf_counter() - start)
+    finally:
+        for _, _, trainer, _ in trainers:
+            trainer.close()
+        torch.set_num_threads(threads)
+    rows = []
+    for name, config, _, first in trainers:
+        seconds = statistics.median(times[name])
+        rows.append((name, {"seconds": seconds, "samples": config.batch / seconds, "first": first,
+                            "spread": (min(times[name]), max(times[name])), "count": len(times[name])}))
+    return rows
+
+
+def levers_lines(rows: list[tuple[str, dict]], args, load: str) -> list[str]:
+    base = rows[0][1]["seconds"]
+    lines = ["### Throughput levers, side by side at the shipped config", "",
+             f"Command: `python benchmarks/bench_train.py --rounds {args.rounds} --block {args.block} "
+             f"--warmup {args.warmup} --threads {args.threads}`: every combination trained by its own "
+             f"`Trainer`, interleaved in blocks of {args.block} steps ({rows[0][1]['count']} timed steps each); "
+             f"median and range of the step time; load average at the end {load}. The first step includes "
+             "`torch.compile`'s compilation, the data workers' start and the OpenCL builds.", "",
+             "| levers | s / step (median) | range | samples / s | speed-up | first step |",
+             "|---|---|---|---|---|---|"]
+    for name, r in rows:
+        lines.append(f"| {name} | {r['seconds']:.3f} | {r['spread'][0]:.3f} to {r['spread'][1]:.3f} | "
+                     f"{r['samples']:.1f} | {base / r['seconds']:.2f}x | {r['first']:.1f} s |")
+    return lines
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--config", type=Path, default=ROOT / "configs" / "shipped.toml")
     p.add_argument("--steps", type=int, default=6, help="timed steps per setting")
     p.add_argument("--warmup", type=int, default=2, help="untimed steps first")
     p.add_argument("--threads", type=int, default=2, help="torch threads (PoCL uses every core)")
+    p.add_argument("--rounds", type=int, default=4, help="interleaved rounds of the levers' comparison")
+    p.add_argument("--block", type=int, default=3, help="consecutive steps per trainer and round")
+    p.add_argument("--part", choices=("all", "levers", "settings"), default="all")
+    p.add_argument("--print-only", action="store_true", help="print the tables, leave BENCHMARKS.md alone")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
+    rows, lever_rows = [], []
     with tempfile.TemporaryDirectory() as tmp:
         shipped = load_config(args.config, {"out": tmp})
-        rows = []
-        for name, config in settings(shipped):
-            r = measure(config, args.steps, args.warmup)
-            rows.append((name, r))
-            print(f"{name}: {r['seconds']:.3f} s/step, {r['samples']:.1f} samples/s", flush=True)
+        if args.part in ("all", "levers"):
+            lever_rows = measure_levers(shipped, args.threads, args.rounds, args.block, args.warmup)
+            for name, r in lever_rows:
+                print(f"{name}: {r['seconds']:.3f} s/step, {r['samples']:.1f} samples/s", flush=True)
+        if args.part in ("all", "settings"):
+            for name, config in settings(shipped):
+                r = measure(config, args.steps, args.warmup)
+                rows.append((name, r))
+                print(f"{name}: {r['seconds']:.3f} s/step, {r['samples']:.1f} samples/s", flush=True)
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    if args.part == "levers":  # keep the settings' table that is there, replace the levers'
+        text = levers_lines(lever_rows, args, load)
+        print("\n".join(text))
+        if not args.print_only:
+            write_section(ROOT / "BENCHMARKS.md", "train-levers", "\n".join(text))
+        return
     lines = ["## Training throughput (`benchmarks/bench_train.py`)", "",
              f"Command: `python benchmarks/bench_train.py --steps {args.steps} --warmup {args.warmup} "
              f"--threads {args.threads}` (config `{os.path.relpath(args.config, ROOT)}`, its pattern kind "
@@ -117,7 +204,13 @@ def main() -> None:
               f"{shipped.size}^2 are {100 * pixel_share:.2f} % of the training pixels of the paper's schedule."]
     text = "\n".join(lines)
     print(text)
-    write_section(ROOT / "BENCHMARKS.md", "train", text)
+    if not args.print_only:
+        write_section(ROOT / "BENCHMARKS.md", "train", text)
+    if lever_rows:
+        text = "\n".join(levers_lines(lever_rows, args, load))
+        print(text)
+        if not args.print_only:
+            write_section(ROOT / "BENCHMARKS.md", "train-levers", text)
 
 
 if __name__ == "__main__":
