@@ -11,7 +11,7 @@ from cli.common import Parser, run, writable_file
 
 EXAMPLE = """orientation:
   The pattern is defined as seen from above through the screen (row 0 = +y edge, column 0 = -x
-  edge; CONVENTIONS section 4). The display faces down and is seen from below, so the image
+  edge; docs/conventions.md section 4). The display faces down and is seen from below, so the image
   written here is the pattern MIRRORED LEFT-RIGHT (rows unchanged). Put the camera beside the
   display's RIGHT edge (right as the displayed picture is oriented).
 
