@@ -56,6 +56,13 @@ RECTIFY_MAX_SIDE = 4096
 # The sample's corners may lie this far (fraction of the image size) outside the photo and still
 # be accepted: border pixels are replicated. Beyond it the geometry is wrong.
 OUTSIDE_TOLERANCE = 0.002
+# Maps of N x N texels need a sample that covers at least (N / MAX_UPSCALE)^2 photo pixels: beyond
+# that the network sees an interpolated blur, not the material.
+MAX_UPSCALE = 4
+# A sample whose brightest percent of pixels stays below this radiance (the screen's white is 1)
+# is black: the darkest of 48 held-out materials under the shipped pattern has its 99th
+# percentile at 0.027, 27 times higher.
+DARK_LIMIT = 1e-3
 
 
 @dataclass
@@ -141,10 +148,34 @@ def check_inside(quad: np.ndarray, width: int, height: int, what: str) -> None:
         corners = ", ".join(f"({u:.0f}, {v:.0f})" for u, v in quad)
         raise InputError(f"the sample region from {what} falls outside the {width}x{height} photo "
                          f"(corners {corners})")
-    d1, d2 = quad[2] - quad[0], quad[3] - quad[1]
-    area = 0.5 * abs(d1[0] * d2[1] - d1[1] * d2[0])  # a quad's area from its diagonals
+    area = quad_area(quad)
     if area < 16:
         raise InputError(f"the sample region from {what} covers only {area:.0f} pixels of the photo")
+
+
+def quad_area(quad: np.ndarray) -> float:
+    """Area in pixels of a (4, 2) quad, from its diagonals."""
+    d1, d2 = quad[2] - quad[0], quad[3] - quad[1]
+    return float(0.5 * abs(d1[0] * d2[1] - d1[1] * d2[0]))
+
+
+def check_resolution(quad: np.ndarray, size: int, what: str) -> None:
+    """InputError unless the sample quad covers enough photo pixels for ``size x size`` maps
+    (MAX_UPSCALE)."""
+    side, need = math.sqrt(quad_area(quad)), size / MAX_UPSCALE
+    if side < need:
+        raise InputError(f"the sample region from {what} covers only about {side:.0f} x {side:.0f} pixels of the "
+                         f"photo; {size} x {size} maps need at least {need:.0f} x {need:.0f}")
+
+
+def check_lit(crop: torch.Tensor, what: str) -> None:
+    """InputError if the rectified, exposed sample ``crop [..., 3, N, N]`` is black (DARK_LIMIT)."""
+    brightest = crop.detach().amax(dim=-3).flatten().double().numpy()
+    level = float(np.percentile(brightest, 99))
+    if level < DARK_LIMIT:
+        raise InputError(f"the sample region from {what} is black: 99 % of its pixels are below {level:.2g} of "
+                         f"the screen's white (a lit sample reaches {DARK_LIMIT:g}); nothing to reconstruct: check "
+                         "the exposure (--exposure) and that the screen shows the pattern")
 
 
 # ------------------------------------------------------------------------------------ rectifying

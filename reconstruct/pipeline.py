@@ -90,8 +90,10 @@ def camera_from_homography(homography: np.ndarray, width: int, height: int, fov_
     return -r_t.T @ t
 
 
-def _find_sample(options: RunOptions, picture: photo_mod.Photo, setup: CaptureSetup,
-                 notes: list[str]) -> np.ndarray:
+def _find_sample(options: RunOptions, picture: photo_mod.Photo, setup: CaptureSetup, size: int,
+                 notes: list[str]) -> tuple[np.ndarray, str]:
+    """The sample's homography, and how it was found (for messages), checked against the photo
+    the same way whichever way it was found: inside it, and enough pixels for ``size`` maps."""
     fov = math.radians(options.fov_deg) if options.fov_deg is not None else picture.fov_x
     if options.mode == "crop":
         if options.crop is None:
@@ -131,8 +133,10 @@ def _find_sample(options: RunOptions, picture: photo_mod.Photo, setup: CaptureSe
         notes.append(f"sample from the capture geometry, FOV {math.degrees(fov):.2f} deg ({source})")
     else:
         raise ValueError(f"unknown mode {options.mode!r}")
-    photo_mod.check_inside(photo_mod.sample_quad(homography), picture.width, picture.height, what)
-    return homography
+    quad = photo_mod.sample_quad(homography)
+    photo_mod.check_inside(quad, picture.width, picture.height, what)
+    photo_mod.check_resolution(quad, size, what)
+    return homography, what
 
 
 def paper_points(layout=None, spacing: float = 0.01, margin: float = 0.02) -> np.ndarray:
@@ -211,15 +215,15 @@ def run_photo(path: str | os.PathLike, out_dir: str | os.PathLike, model: Recons
     timings["decode"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
+    train_size = int(model.info.get("size", 128))
+    size = options.size or train_size
     with _naming(picture.path):
-        homography = _find_sample(options, picture, setup, notes)
+        homography, what = _find_sample(options, picture, setup, size, notes)
         quad = photo_mod.sample_quad(homography)
         gains = _white_balance(options, picture, homography, model, setup)
     timings["detection"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    train_size = int(model.info.get("size", 128))
-    size = options.size or train_size
     crop = photo_mod.rectify(picture.linear, homography, size)[None]
     if gains is not None:
         crop = crop * torch.from_numpy(gains.astype(np.float32))[None, :, None, None]
@@ -227,8 +231,10 @@ def run_photo(path: str | os.PathLike, out_dir: str | os.PathLike, model: Recons
     reference = None
     if options.exposure == "auto":
         reference = photo_mod.reference_mean_radiance(model.pattern, model.setup, train_size)
-    scale = photo_mod.exposure_scale(crop, options.exposure, reference)
-    crop = crop * scale
+    with _naming(picture.path):
+        scale = photo_mod.exposure_scale(crop, options.exposure, reference)
+        crop = crop * scale
+        photo_mod.check_lit(crop, what)
     if options.exposure == "auto":
         notes.append(f"auto exposure: input scaled by {scale:.4g}")
     tiles = (lambda done, total: log(f"inference: tile {done}/{total}")) if size > train_size else None

@@ -45,6 +45,9 @@ def photos(tmp_path_factory):
     (folder / "truncated.jpg").write_bytes(data[: len(data) // 3])
     write_image(folder / "grey.png", np.zeros((300, 400, 1), np.uint8))
     write_image(folder / "nofov.png", np.zeros((300, 400, 3), np.uint8))
+    write_image(folder / "black10.png", np.zeros((10, 10, 3), np.uint8))
+    write_image(folder / "black.png", np.zeros((300, 400, 3), np.uint8), {"Exif:FocalLengthIn35mmFilm": 24})
+    write_image(folder / "dark.png", np.ones((300, 400, 3), np.uint8))  # sRGB code 1: 0.0003 of the white
     (folder / "adir").mkdir()
     return folder
 
@@ -66,6 +69,14 @@ def _assert_refused(result: subprocess.CompletedProcess, *words: str) -> None:
     ("nofov.png", [], ["nofov.png", "field of view"]),
     ("good.jpg", ["--crop", "100,100,900,500"], ["outside", "400x300"]),
     ("good.jpg", ["--crop", "100,100,50,500"], ["--crop"]),
+    # a hand crop gets the checks of the FOV path: enough pixels, not black
+    ("black10.png", ["--crop", "0,0,10,10"], ["black10.png", "--crop", "10 x 10 pixels", "32 x 32"]),
+    ("good.jpg", ["--crop", "0,0,20,20"], ["--crop", "20 x 20 pixels"]),
+    ("good.jpg", ["--crop", "0,0,100,100", "--size", "512"], ["512 x 512 maps need at least 128 x 128"]),
+    ("black.png", ["--crop", "0,0,200,200"], ["black.png", "--crop is black"]),
+    ("dark.png", ["--crop", "0,0,200,200"], ["dark.png", "is black", "0.0003"]),
+    ("black.png", [], ["black.png", "field of view is black"]),
+    ("black.png", ["--crop", "0,0,200,200", "--exposure", "auto"], ["black.png", "black"]),
     ("good.jpg", ["--fov", "20"], ["outside"]),
     ("good.jpg", ["--distance", "3"], ["geometry", "--force"]),
     ("good.jpg", ["--white-balance", "frame"], ["--markers"]),

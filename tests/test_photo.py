@@ -144,3 +144,16 @@ def test_box_points_unproject_a_pixel_box_through_the_homography():
     pts = photo.box_points(h, (100, 50, 300, 250), count=4)
     assert pts.min() > -0.5 and pts.max() < 0.5
     np.testing.assert_allclose(pts.mean(0), [0.0, 0.0], atol=1e-12)
+
+
+def test_resolution_and_darkness_checks_apply_to_any_sample():
+    quad = photo.sample_quad(photo.homography_from_crop((0, 0, 32, 32)))
+    photo.check_resolution(quad, 128, "--crop")  # 4x upscaling: accepted
+    with pytest.raises(InputError, match="31 x 31 pixels.*at least 32 x 32"):
+        photo.check_resolution(photo.sample_quad(photo.homography_from_crop((0, 0, 31, 31))), 128, "--crop")
+    lit = torch.full((1, 3, 16, 16), 2 * photo.DARK_LIMIT)
+    photo.check_lit(lit, "--crop")
+    dark = lit / 4
+    dark[..., :1, :2] = 1.0  # a few bright pixels (under 1 %) do not make a lit sample
+    with pytest.raises(InputError, match="--crop is black"):
+        photo.check_lit(dark, "--crop")
