@@ -1,6 +1,6 @@
 """The capture geometry of the paper's Fig. 4 and the perturbations of its Fig. 5.
 
-World frame (CONVENTIONS section 1): right-handed, z up. The sample is the square
+World frame (docs/conventions.md section 1): right-handed, z up. The sample is the square
 ``|x|, |y| <= s/2`` at ``z = 0``; the screen an ``l x l`` rectangle at ``z = h`` emitting
 downwards; the camera a pinhole at height ``h`` on the screen's ``-x`` side, ``delta`` from its
 near edge, looking down. With ``s = l/2`` and the sample centred on the origin, the camera is at
@@ -91,7 +91,7 @@ class CaptureSetup:
         return self.light_center() + local @ self.light_rotation().T
 
     def surface_points(self, height: int, width: int) -> np.ndarray:
-        """(H, W, 3) the world point of each map texel (CONVENTIONS section 2)."""
+        """(H, W, 3) the world point of each map texel (docs/conventions.md section 2)."""
         j = (np.arange(width) + 0.5) / width
         i = (np.arange(height) + 0.5) / height
         x = (-0.5 + j)[None, :] * self.s

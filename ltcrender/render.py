@@ -45,7 +45,7 @@ def render(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | No
 
     Args:
         svbrdf: ``[B, 10, H, W]`` float32 (float64 with ``options.precision="double"``), CPU, in
-            the layout of CONVENTIONS section 2: unit normals, albedos and roughness in [0, 1].
+            the layout of docs/conventions.md section 2: unit normals, albedos and roughness in [0, 1].
             Never differentiated: a tensor that requires grad is refused.
         pattern: ``[3, Hp, Wp]`` float, CPU, values in [0, 1]; row 0 is the screen's +y edge,
             column 0 its -x edge. With ``method="ltc"`` the result is differentiable in it;

@@ -85,7 +85,7 @@ class ReconstructionModel:
     @torch.no_grad()
     def predict(self, image: torch.Tensor) -> torch.Tensor:
         """``image [B, 3, H, W]`` linear radiance as ``ltcrender.render`` returns it ->
-        ``svbrdf [B, 10, H, W]`` float32 (CONVENTIONS section 2)."""
+        ``svbrdf [B, 10, H, W]`` float32 (docs/conventions.md section 2)."""
         if not isinstance(image, torch.Tensor) or image.dim() != 4 or image.shape[1] != 3:
             shape = list(image.shape) if isinstance(image, torch.Tensor) else type(image).__name__
             raise ValueError(f"image: expected a tensor [B, 3, H, W], got {shape}")
