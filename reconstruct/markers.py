@@ -41,6 +41,8 @@ __all__ = [
     "frame_coverage",
     "frame_albedo",
     "frame_print_image",
+    "largest_sample_mm",
+    "sheet_mm",
     "write_frame",
     "detect_markers",
     "detect_frame",
@@ -56,6 +58,7 @@ POINTS_PER_INCH = 72.0
 # A4 portrait in points: the PDF page when the frame fits with its margins, else a page just large enough.
 A4_POINTS = (595.276, 841.890)
 PDF_MARGIN_MM = 12.0
+PDF_CAPTION_POINTS = 40.0  # room below the frame for the caption and the 50 mm scale bar
 DEFAULT_PNG_DPI = 300.0
 DEFAULT_PDF_DPI = 600.0
 MAX_PRINT_SIDE = 20000  # pixels per side of a printed image (bounds memory)
@@ -256,18 +259,35 @@ def _pdf_text(text: str) -> str:
     return "(" + text.replace("\\", "\\\\").replace("(", "\\(").replace(")", "\\)") + ")"
 
 
+def _frame_room_points(page_points: tuple[float, float]) -> float:
+    """The largest frame side (points) a page holds with the PDF's margins and caption."""
+    margin = PDF_MARGIN_MM * POINTS_PER_INCH / MM_PER_INCH
+    return min(page_points[0] - 2 * margin, page_points[1] - 2 * margin - PDF_CAPTION_POINTS)
+
+
+def sheet_mm(layout: FrameLayout, sample_mm: float) -> float:
+    """Side in millimetres of the frame's square sheet for a ``sample_mm`` wide sample."""
+    return 2 * layout.outer_half * sample_mm
+
+
+def largest_sample_mm(layout: FrameLayout, page_points: tuple[float, float] = A4_POINTS) -> float:
+    """The widest sample whose frame fits one page (default A4) with the PDF's margins and caption;
+    :func:`frame_pdf` writes a larger frame on a page of its own size."""
+    return _frame_room_points(page_points) * MM_PER_INCH / POINTS_PER_INCH / (2 * layout.outer_half)
+
+
 def frame_pdf(layout: FrameLayout, sample_mm: float, dpi: float = DEFAULT_PDF_DPI) -> bytes:
     """A one-page PDF of the frame at true size: the frame image (``DeviceGray``, FlateDecode) is
     placed at ``2 outer_half sample_mm`` millimetres, with a caption and a 50 mm scale bar."""
-    side_mm = 2 * layout.outer_half * sample_mm
+    side_mm = sheet_mm(layout, sample_mm)
     side_px = round(side_mm / MM_PER_INCH * dpi)
     codes = np.rint(frame_print_image(layout, side_px / (2 * layout.outer_half)) * 255).astype(np.uint8)
     pt = POINTS_PER_INCH / MM_PER_INCH
     margin = PDF_MARGIN_MM * pt
-    caption_h = 40.0
+    caption_h = PDF_CAPTION_POINTS
     side_pt = side_mm * pt
     page_w, page_h = A4_POINTS
-    if side_pt + 2 * margin > page_w or side_pt + 2 * margin + caption_h > page_h:
+    if side_pt > _frame_room_points(A4_POINTS):
         page_w, page_h = side_pt + 2 * margin, side_pt + 2 * margin + caption_h
     x = (page_w - side_pt) / 2
     y = page_h - margin - side_pt

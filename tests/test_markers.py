@@ -20,6 +20,7 @@ from reconstruct.markers import (
     frame_coverage,
     frame_pdf,
     frame_print_image,
+    largest_sample_mm,
     write_frame,
 )
 
@@ -169,6 +170,20 @@ def test_svbrdf_frame_command(tmp_path, capsys):
         assert info.value.code == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("svbrdf-frame: error:")
+    # A sheet larger than A4 is written (on a page of its size) with a one-line warning naming the limit.
+    assert main(["--out", str(tmp_path / "big.pdf"), "--sample-mm", "500", "--dpi", "40"]) == 0
+    out, err = capsys.readouterr()
+    assert "sheet 740.0 mm square" in out
+    assert err.count("\n") == 1 and "warning" in err and "740 mm" in err and "A4" in err and "up to 125 mm" in err
+    pdf = (tmp_path / "big.pdf").read_bytes()
+    media = [float(v) for v in re.search(rb"/MediaBox \[0 0 ([\d.]+) ([\d.]+)\]", pdf).groups()]
+    assert media[0] * 25.4 / 72 > 740
+    largest = largest_sample_mm(FrameLayout())
+    assert main(["--out", str(tmp_path / "a4.pdf"), "--sample-mm", f"{int(largest * 1000) / 1000}", "--dpi", "40"]) == 0
+    assert capsys.readouterr().err == ""  # the largest that fits: A4, no warning
+    assert b"/MediaBox [0 0 595.276 841.890]" in (tmp_path / "a4.pdf").read_bytes()
+    assert main(["--out", str(tmp_path / "big.png"), "--sample-mm", "130", "--dpi", "20"]) == 0
+    assert "so is the image" in capsys.readouterr().err
     # The real command line: --help with an example, exit 2 and one line for a bad argument.
     result = subprocess.run([sys.executable, "-m", "cli.svbrdf_frame", "--help"], capture_output=True, text=True)
     assert result.returncode == 0 and "example:" in result.stdout
