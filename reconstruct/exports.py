@@ -397,11 +397,54 @@ def _column(rows: Sequence[np.ndarray], gap: int = 4) -> np.ndarray:
     return np.concatenate(parts, axis=0)
 
 
+# The notes panel's font scales, largest first: it shrinks until the wrapped notes fit.
+_NOTE_SCALES = (0.42, 0.37, 0.32)
+_NOTE_MARGIN = 6  # pixels left and right of the text
+_NOTE_INDENT = "  "  # before the continuation lines of a wrapped note
+
+
+def _note_width(text: str, scale: float) -> int:
+    return cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)[0][0]
+
+
+def _wrap_note(text: str, width: int, scale: float) -> list[str]:
+    """``text`` in lines at most ``width`` pixels wide at font ``scale``: broken between words,
+    continuation lines indented, a word longer than a line broken where it overflows."""
+    lines: list[str] = []
+    current = ""
+    for word in text.split():
+        candidate = f"{current} {word}" if current else (_NOTE_INDENT if lines else "") + word
+        if _note_width(candidate, scale) <= width:
+            current = candidate
+            continue
+        if current:
+            lines.append(current)
+        current = (_NOTE_INDENT if lines else "") + word
+        while _note_width(current, scale) > width:
+            keep = len(current) - 1
+            while keep > len(_NOTE_INDENT) + 1 and _note_width(current[:keep], scale) > width:
+                keep -= 1
+            lines.append(current[:keep])
+            current = _NOTE_INDENT + current[keep:]
+    return [*lines, current] if current or not lines else lines
+
+
 def _text_panel(lines: Sequence[str], size: int) -> np.ndarray:
+    """The notes, wrapped to the panel's width; the font shrinks (_NOTE_SCALES) until they fit
+    its height, and at the smallest size the lines that still do not fit are counted instead."""
+    for scale in _NOTE_SCALES:
+        pitch = round(18 * scale / _NOTE_SCALES[0])
+        top = pitch + 2
+        rows = (size - _NOTE_MARGIN - top) // pitch + 1
+        wrapped = [part for line in lines for part in _wrap_note(line, size - 2 * _NOTE_MARGIN, scale)]
+        if len(wrapped) <= rows:
+            break
+    if len(wrapped) > rows:
+        wrapped = [*wrapped[:rows - 1], f"... {len(wrapped) - rows + 1} more lines"]
     panel = np.full((size, size, 3), round(255 * _BACKGROUND), np.uint8)
-    for k, line in enumerate(lines):
-        cv2.putText(panel, line[:40], (6, 20 + 18 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (230, 230, 230), 1,
-                    cv2.LINE_AA)
+    for k, line in enumerate(wrapped):
+        cv2.putText(panel, line, (_NOTE_MARGIN, top + pitch * k), cv2.FONT_HERSHEY_SIMPLEX, scale, (230, 230, 230),
+                    1, cv2.LINE_AA)
     return panel.astype(np.float32) / 255
 
 

@@ -226,3 +226,58 @@ def test_crop_outline_is_drawn_where_the_corners_are():
     assert green[60, 100] and green[140, 100] and green[100, 20] and green[100, 180]  # edges' midpoints
     assert not green[100, 100] and not green[30, 100]
     assert panel[60, 20, 0] > 0.8 and panel[60, 20, 1] < 0.5  # the first corner's red dot
+
+
+# ----------------------------------------------------------------------------- the notes panel
+LONG_NOTES = [
+    "maps 128x128", "model: 11000 steps, trained at 128 px",
+    "camera found at [-0.152, 0.003, 0.996] (expected [-0.15, 0.0, 1.0], off by 0.4 % of h)",
+    "sample from the capture geometry, FOV 68.00 deg (EXIF FocalLengthIn35mmFilm 26 mm)",
+    "white balance gains 1.021, 0.987, 1.113",
+    "/a/very/long/path/without/any/spaces/to/the/photo/that/was/given/on/the/command/line.jpg",
+]
+
+
+def test_notes_are_wrapped_to_the_panel_without_losing_a_word():
+    from reconstruct.exports import _NOTE_INDENT, _note_width, _wrap_note
+
+    for note in LONG_NOTES:
+        for scale in (0.42, 0.32):
+            lines = _wrap_note(note, 244, scale)
+            assert all(_note_width(line, scale) <= 244 for line in lines), lines
+            assert all(line.startswith(_NOTE_INDENT) for line in lines[1:])
+            if " " in note:
+                assert " ".join(" ".join(lines).split()) == note  # every word, in order
+            else:  # one word longer than a line: broken, every character kept
+                assert "".join(line.strip() for line in lines) == note and len(lines) > 1
+    assert len(_wrap_note(LONG_NOTES[2], 244, 0.42)) > 1
+
+
+def test_the_notes_panel_keeps_its_text_inside_its_margins(monkeypatch):
+    from reconstruct.exports import _BACKGROUND, _text_panel
+
+    background = round(255 * _BACKGROUND) / 255
+    more = LONG_NOTES + LONG_NOTES[2:4]  # too many lines for the largest font
+    for notes in (LONG_NOTES, more):
+        panel = _text_panel(notes, 256)
+        ink = np.abs(panel - background).max(axis=2) > 0.05
+        assert not ink[:, -4:].any() and not ink[-3:].any()  # nothing cut at the right or bottom edge
+        assert ink[:, 128:].any()  # long lines fill the width
+    drawn: list[tuple[str, float]] = []
+    put_text = exports.cv2.putText
+
+    def recording(image, text, origin, font, scale, *args):
+        drawn.append((text, scale))
+        return put_text(image, text, origin, font, scale, *args)
+
+    monkeypatch.setattr(exports.cv2, "putText", recording)
+    _text_panel(more, 256)
+    assert "".join("".join(t for t, _ in drawn).split()) == "".join("".join(more).split())
+    scales = {scale for _, scale in drawn}
+    assert len(scales) == 1 and scales.pop() < 0.42  # every word shown, in a smaller font
+    drawn.clear()
+    panel = _text_panel([f"note {k}" for k in range(60)], 256)  # more than fit even at the smallest font
+    texts = [t for t, _ in drawn]
+    assert texts[:-1] == [f"note {k}" for k in range(len(texts) - 1)]
+    assert texts[-1] == f"... {60 - len(texts) + 1} more lines"
+    assert not (np.abs(panel - background).max(axis=2) > 0.05)[-3:].any()
