@@ -27,6 +27,7 @@ typedef float16 real16;
 #define PI_R ((real)3.14159265358979323846)
 #define INV_PI_R ((real)0.31830988618379067154)
 #define TWO_PI_R ((real)6.28318530717958647692)
+#define INV_TWO_PI_R ((real)0.15915494309189533577)
 
 inline real sqr(real x) { return x * x; }
 inline real clamp01(real x) { return clamp(x, (real)0, (real)1); }

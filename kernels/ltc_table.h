@@ -8,6 +8,10 @@
 #include "vec3.h"
 
 #define TABLE_STRIDE 6
+/* The smallest sqrt(1 - cos theta) the lookup's derivative in cos theta uses (ltc_table_terms.h
+ * ltc_lookup_entries_d): below it, within 0.081 degrees of normal incidence, d/d cos is that at
+ * sqrt(1 - cos) = LTC_U_MIN, at most (N - 1) / (2 LTC_U_MIN) times the cell's slope in u. */
+#define LTC_U_MIN ((real)1e-3)
 
 typedef struct {
     real m00, m02, m20, m22; /* M^-1 = [[m00, 0, m02], [0, 1, 0], [m20, 0, m22]] */

@@ -47,16 +47,34 @@ inline T FN(arc_angle)(T s, T c)
 #endif
 }
 
+/* The arc a -> b (a, b unit): *c = b x a, *s = |c| (its sine), and its angle. */
+inline T FN(edge_arc)(V3 a, V3 b, V3 *c, T *s)
+{
+    *c = FN(v3_cross)(b, a);
+    *s = FN(v3_length)(*c);
+    return FN(arc_angle)(*s, FN(v3_dot)(a, b));
+}
+
 /* Integral over the great-circle arc a -> b of the edge term, as a vector:
  * theta * normalize(b x a) (b x a so that counter-clockwise polygons seen from the origin
  * come out positive). a, b unit; zero for a == b. */
 inline V3 FN(edge_integral)(V3 a, V3 b)
 {
-    V3 c = FN(v3_cross)(b, a);
-    T s = FN(v3_length)(c);
-    T theta = FN(arc_angle)(s, FN(v3_dot)(a, b));
+    V3 c;
+    T s;
+    T theta = FN(edge_arc)(a, b, &c, &s);
     /* theta / sin(theta) -> 1 as the edge shrinks */
     return FN(v3_scale)(c, s > REAL_EPS ? theta / s : (T)1);
+}
+
+/* Where the edge a -> b meets the horizon z = 0 (z set to exactly 0), and its parameter t along
+ * the edge, for an edge that crosses it (`crosses`; elsewhere a finite point, of no use). */
+inline V3 FN(horizon_point)(V3 a, V3 b, M crosses, T *t)
+{
+    *t = a.z / (crosses ? a.z - b.z : (T)1);
+    V3 p = FN(v3_add)(a, FN(v3_scale)(FN(v3_sub)(b, a), *t));
+    p.z = (T)0;
+    return p;
 }
 
 /* Form factor vector of the part of the quad q (shading point at the origin, normal +z, vertices
@@ -84,9 +102,8 @@ inline V3 FN(quad_form_factor)(const V3 *q)
         int j = (i + 1) & 3;
         V3 a = q[i], b = q[j];
         M crosses = in[i] != in[j];
-        T t = a.z / (crosses ? a.z - b.z : (T)1);
-        V3 p = FN(v3_add)(a, FN(v3_scale)(FN(v3_sub)(b, a), t));
-        p.z = (T)0;
+        T t;
+        V3 p = FN(horizon_point)(a, b, crosses, &t);
         V3 up = FN(v3_select)(crosses, FN(v3_normalize)(p), u[i]);
         /* the edge clipped to z >= 0: a -> b, a -> p, p -> b or (below) the point p -> p */
         f = FN(v3_add)(f, FN(edge_integral)(FN(v3_select)(in[i], u[i], up), FN(v3_select)(in[j], u[j], up)));

@@ -86,6 +86,26 @@ inline void pyramid_fetch_v(__global const real *pyr, __global const int *levels
         for (int c = 0; c < 3; ++c)
             rgb[c] += weight[t] * gather_v(pyr, index[t] + (intv)c * plane[t]);
 }
+
+/* pyramid_fetch_v and the fetched colours' derivatives with respect to u, v and lod
+ * (trilinear_taps_d: piecewise, zero across the clamps): rgb[3], d_u[3], d_v[3], d_lod[3]. */
+inline void pyramid_fetch_d_v(__global const real *pyr, __global const int *levels, int n_levels, realv u,
+                              realv v, realv lod, realv *rgb, realv *d_u, realv *d_v, realv *d_lod)
+{
+    intv index[8], plane[8];
+    realv weight[8], du[8], dv[8], dlod[8];
+    trilinear_taps_d_v(levels, n_levels, u, v, lod, index, weight, plane, du, dv, dlod);
+    for (int c = 0; c < 3; ++c)
+        rgb[c] = d_u[c] = d_v[c] = d_lod[c] = (realv)0;
+    for (int t = 0; t < 8; ++t)
+        for (int c = 0; c < 3; ++c) {
+            realv texel = gather_v(pyr, index[t] + (intv)c * plane[t]);
+            rgb[c] += weight[t] * texel;
+            d_u[c] += du[t] * texel;
+            d_v[c] += dv[t] * texel;
+            d_lod[c] += dlod[t] * texel;
+        }
+}
 #endif
 
 #endif
