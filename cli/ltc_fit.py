@@ -23,7 +23,8 @@ def build_parser() -> Parser:
                    help="samples per axis of each error integral, a multiple of 4 (default 32)")
     p.add_argument("--masking", choices=list(fitting.MASKINGS), default="height-correlated",
                    help="masking-shadowing term (default height-correlated Smith)")
-    p.add_argument("--out", type=writable_file, default="ltc_table.exr", help="output table, .exr or .npz")
+    p.add_argument("--out", type=writable_file, default="ltc_table.exr",
+                   help="output table, .exr or .npz (default ltc_table.exr)")
     p.add_argument("--report", type=writable_file, help="also write a PNG: error heat map and lobes")
     p.add_argument("--validate", type=positive_int, metavar="N",
                    help="also measure the table on N random quad lights against brute force")
@@ -36,7 +37,9 @@ def build_parser() -> Parser:
                    help="also fit the lobe weighted by Schlick's F with this F0 (default 0: off)")
     p.add_argument("--fresnel-weight", type=float, default=1.0,
                    help="weight of that Schlick term against the F = 1 term (default 1)")
-    p.add_argument("--precision", choices=("float", "double"), default="float")
+    p.add_argument("--precision", choices=("float", "double"), default="float",
+                   help="floating-point type of the OpenCL error integrals and the fit (default float; double "
+                        "needs a device with cl_khr_fp64); the table is stored as float either way")
     return p
 
 

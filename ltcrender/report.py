@@ -13,6 +13,20 @@ from .tables import LTCTable
 # Cells drawn as lobes: (roughness, view angle in degrees).
 REPORT_LOBES = ((0.2, 30.0), (0.2, 70.0), (0.5, 45.0), (0.8, 75.0))
 LOBE_PIXELS = 128
+# The heat map's colour scale ends here so the well-fitted cells keep their contrast; cells above it
+# are drawn in ERROR_OVER_COLOUR and counted in the colour bar's label.
+ERROR_COLOUR_CAP = 0.5
+ERROR_OVER_COLOUR = "cyan"
+
+
+def error_scale(fit_error: np.ndarray) -> tuple[float, str]:
+    """The heat map's colour range top, and the note that says where it is capped ("" if not)."""
+    top = float(np.max(fit_error))
+    if top <= ERROR_COLOUR_CAP:
+        return top, ""
+    over = int(np.count_nonzero(fit_error > ERROR_COLOUR_CAP))
+    return ERROR_COLOUR_CAP, (f"colours capped at {ERROR_COLOUR_CAP:g}: {over} cells above "
+                              f"(up to {top:.2f}) in {ERROR_OVER_COLOUR}")
 
 
 def _hemisphere(pixels: int) -> tuple[np.ndarray, np.ndarray]:
@@ -34,12 +48,14 @@ def write_fit_report(path: str | os.PathLike, table: LTCTable, title: str = "") 
     fig = plt.figure(figsize=(12, 6.5))
     grid = fig.add_gridspec(2, 1 + len(REPORT_LOBES), width_ratios=[2.2] + [1] * len(REPORT_LOBES))
     ax = fig.add_subplot(grid[:, 0])
-    image = ax.imshow(table.fit_error, origin="lower", extent=(0, 1, 0, 1), cmap="magma",
-                      vmin=0, vmax=min(0.5, float(table.fit_error.max())), aspect="auto")
+    top, capped = error_scale(table.fit_error)
+    cmap = matplotlib.colormaps["magma"].with_extremes(over=ERROR_OVER_COLOUR)
+    image = ax.imshow(table.fit_error, origin="lower", extent=(0, 1, 0, 1), cmap=cmap, vmin=0, vmax=top,
+                      aspect="auto")
     ax.set_xlabel("sqrt(1 - cos theta_v)")
     ax.set_ylabel("roughness r")
-    ax.set_title("relative L1 distance lobe vs LTC")
-    fig.colorbar(image, ax=ax, fraction=0.05)
+    ax.set_title("relative L1 distance lobe vs LTC" + (f"\n{capped}" if capped else ""), fontsize=10)
+    fig.colorbar(image, ax=ax, fraction=0.05, extend="max" if capped else "neither")
     for k, (r, deg) in enumerate(REPORT_LOBES):
         cos_t = np.cos(np.radians(deg))
         v = np.array([np.sin(np.radians(deg)), 0, cos_t])

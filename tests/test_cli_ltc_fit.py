@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ltcrender.tables import LTCTable
@@ -128,3 +129,37 @@ def test_tiny_fit_exr_other_masking_in_process(tmp_path, capsys):
     table = LTCTable.load(out, masking="schlick-ggx")
     assert table.size == 3 and table.metadata["ltc_masking"] == "schlick-ggx"
     assert os.listdir(tmp_path) == ["t.exr"]
+
+
+def test_help_shows_the_defaults_and_explains_precision(capsys):
+    from cli import ltc_fit as command
+
+    with pytest.raises(SystemExit):
+        command.main(["--help"])
+    out = " ".join(capsys.readouterr().out.split())  # argparse wraps the help text
+    assert "(default ltc_table.exr)" in out
+    assert "--precision {float,double} floating-point type of the OpenCL error integrals" in out
+
+
+def cyan_pixels(path) -> int:
+    from reconstruct.imageio import read_image
+
+    rgb = read_image(path)[..., :3].astype(float)
+    rgb = rgb / 255 if rgb.max() > 1 else rgb
+    return int(((rgb[..., 0] < 0.15) & (rgb[..., 1] > 0.85) & (rgb[..., 2] > 0.85)).sum())
+
+
+def test_report_marks_the_heat_maps_colour_cap(tmp_path):
+    from ltcrender import report
+
+    table = LTCTable.load()  # the shipped fit: grazing smooth cells reach 1.45
+    over = int((table.fit_error > report.ERROR_COLOUR_CAP).sum())
+    top, note = report.error_scale(table.fit_error)
+    assert over > 0 and top == report.ERROR_COLOUR_CAP
+    assert "capped at 0.5" in note and f"{over} cells above" in note and "up to 1.45" in note and "cyan" in note
+    report.write_fit_report(tmp_path / "capped.png", table)
+    assert cyan_pixels(tmp_path / "capped.png") > 100  # the cells above the cap, and the colour bar's end
+    table.fit_error = np.minimum(table.fit_error, 0.4)  # nothing above the cap: no mark
+    assert report.error_scale(table.fit_error) == (pytest.approx(0.4), "")
+    report.write_fit_report(tmp_path / "plain.png", table)
+    assert cyan_pixels(tmp_path / "plain.png") == 0
