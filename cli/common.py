@@ -43,8 +43,10 @@ def writable_file(text: str) -> Path:
     folder = path.parent if str(path.parent) else Path(".")
     if path.is_dir():
         raise argparse.ArgumentTypeError(f"{path}: is a directory, expected a file name")
+    if folder.exists() and not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"{path}: {folder} is a file, not a folder")
     if not folder.is_dir():
-        raise argparse.ArgumentTypeError(f"{path}: folder {folder} does not exist")
+        raise argparse.ArgumentTypeError(f"{path}: folder {folder} does not exist (create it first)")
     if not os.access(folder, os.W_OK):
         raise argparse.ArgumentTypeError(f"{path}: folder {folder} is not writable")
     try:  # os.access says yes to root everywhere (read-only mounts, /proc, /sys): try it

@@ -66,9 +66,11 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
 
     def body() -> int:
+        from ltcrender.fileio import check_output_folder
         from reconstruct import evaluation, load_model
 
-        out = evaluation.output_folder(args.out)  # fail before any long work
+        # Fail before any long work, but create the folder only when the results are written.
+        out = check_output_folder(args.out)
         model = load_model(args.model)
         # the sweep measures sensitivity to the capture: many renders, so the online renderer by default
         renderer = args.renderer or ("ltc" if args.perturb else "exact")

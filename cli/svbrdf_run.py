@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from cli.common import Parser, positive_int, run
 
@@ -91,6 +90,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> int:
         from ltcrender.errors import InputError
+        from ltcrender.fileio import check_output_folder
         from reconstruct import load_model
         from reconstruct.pipeline import RunOptions, run_photo
 
@@ -98,9 +98,7 @@ def main(argv: list[str] | None = None) -> int:
             raise InputError("--white-balance frame needs --markers (the frame's paper is found through them)")
         if args.gap is not None and args.gap < 0:
             raise InputError(f"--gap must be >= 0, got {args.gap}")
-        out = Path(args.out)
-        if out.exists() and not out.is_dir():
-            raise InputError(f"{out}: exists and is not a folder")
+        out = check_output_folder(args.out)  # before any work; the folder is made when the maps are written
         model = load_model(args.model)
         mode = "markers" if args.markers else "crop" if args.crop else "fov"
         options = RunOptions(mode=mode, screen=args.screen, distance=args.distance, gap=args.gap,

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import secrets
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -62,13 +63,34 @@ def atomic_write(path: str | os.PathLike, fsync: bool = True) -> Iterator[str]:
         raise
 
 
-def output_folder(out: str | os.PathLike) -> Path:
-    """``out``, created if needed; InputError if it cannot be created or written."""
+def check_output_folder(out: str | os.PathLike) -> Path:
+    """``out`` as a Path once it is known that it is, or can be made, a writable folder, without
+    creating it (so a command that fails later leaves nothing behind); InputError naming the
+    folder that is in the way or could not be created otherwise."""
     out = Path(out)
+    missing = None  # the outermost folder that does not exist yet
+    existing = out
+    while not existing.exists() and not existing.is_symlink() and existing != existing.parent:
+        missing, existing = existing, existing.parent
+    if not existing.is_dir():
+        if missing is None:
+            raise InputError(f"{out}: exists and is not a folder")
+        raise InputError(f"{out}: cannot create the output folder: {existing} is a file, not a folder")
+    try:  # os.access says yes to root everywhere (read-only mounts, /proc, /sys): try it
+        os.rmdir(tempfile.mkdtemp(prefix=".write-test-", dir=existing))
+    except OSError as exc:
+        if missing is None:
+            raise InputError(f"{out}: output folder is not writable ({exc.strerror})") from None
+        raise InputError(f"{out}: cannot create the output folder {missing} ({exc.strerror})") from None
+    return out
+
+
+def output_folder(out: str | os.PathLike) -> Path:
+    """``out``, created with its parents if needed; InputError naming the folder that is in the way,
+    could not be created or is not writable."""
+    out = check_output_folder(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"{out}: cannot create the output folder ({exc.strerror})") from None
-    if not os.access(out, os.W_OK):
-        raise InputError(f"{out}: output folder is not writable")
+    except OSError as exc:  # the folder changed since the check
+        raise InputError(f"{out}: cannot create the output folder {exc.filename or out} ({exc.strerror})") from None
     return out

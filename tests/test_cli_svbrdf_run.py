@@ -2,6 +2,7 @@
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -128,3 +129,13 @@ def test_the_bundled_example_runs_and_both_finders_agree(tmp_path):
     width = 1600
     assert np.abs(fov.quad - markers.quad).max() < 0.005 * width
     torch.testing.assert_close(load_material(tmp_path / "a", source="exr"), fov.svbrdf[0], rtol=0, atol=1e-6)
+
+
+def test_an_output_folder_that_cannot_be_created_is_named(photos, tmp_path):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    for out, words in ((a_file / "maps", [f"{a_file} is a file, not a folder"]),
+                       (a_file, [f"{a_file}: exists and is not a folder"]),
+                       ("/proc/svbrdf-run-test/maps", ["cannot create the output folder /proc/svbrdf-run-test"])):
+        _assert_refused(_run(str(photos / "good.jpg"), "--out", str(out)), *words)
+    assert not Path("/proc/svbrdf-run-test").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["a_file"]

@@ -259,6 +259,16 @@ def test_bad_inputs_exit_2_with_one_line(setup_files, tmp_path, capsys):
         code = svbrdf_eval.main([str(a) for a in args])
         captured = capsys.readouterr()
         assert_one_line_error(subprocess.CompletedProcess(args, code, captured.out, captured.err), needle)
+    # No refusal leaves an (empty) output folder behind.
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith("o")]
+    # An output folder that cannot be created is named, before any work.
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    for out, needle in ((a_file / "sub" / "out", f"{a_file} is a file, not a folder"),
+                        (a_file, f"{a_file}: exists and is not a folder")):
+        code = svbrdf_eval.main([str(mats), "--out", str(out), *map(str, model)])
+        captured = capsys.readouterr()
+        assert_one_line_error(subprocess.CompletedProcess([], code, captured.out, captured.err), needle)
 
 
 def test_help_has_an_example(capsys):

@@ -282,6 +282,7 @@ def test_command_warns_about_a_bar_on_the_camera_side(tmp_path, model_file, caps
     ([], "--screen-px"),
     (["--screen-px", "8x8", "--screen-cm", "-3"], "positive"),
     (["--screen-px", "8x8", "--out", "/nonexistent-folder/x"], "does not exist"),
+    (["--screen-px", "8x8", "--out", "/dev/null/x"], "/dev/null is a file, not a folder"),
     (["--screen-px", "8x8", "--model", "/nonexistent-model.pt"], "no such file"),
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, args, message, capsys):
