@@ -1,10 +1,12 @@
-"""Figures of a trained model on the held-out procedural set (the training issue's metrics).
+"""Figures of a trained model on the held-out procedural set and the frozen outside set.
 
 Inputs are rendered by the *exact* renderer (not the online one the model was trained with) under
 the model's own pattern and setup, at the model's resolution; per-map RMSE on encoded maps
 (normal n*0.5+0.5, albedos sRGB, roughness linear) and their average; re-render RMSE under three
-novel point lights (sRGB-encoded, clamped). Writes the section <!-- model:begin --> ... <!-- model:end -->
-of BENCHMARKS.md.
+novel point lights (sRGB-encoded, clamped). Beside the model, two image-free references: the mean
+maps of training materials, and on the outside set (``reconstruct.outside_set``, all of it) the
+best constant material for that set (``baselines.best_constant_material``), the figure its target
+is stated against. Writes the section <!-- model:begin --> ... <!-- model:end --> of BENCHMARKS.md.
 
     python benchmarks/bench_model.py [--model PATH] [--count 24] [--cache /tmp/bench_cache]
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import os
 import sys
 import time
 from pathlib import Path
@@ -24,13 +27,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from ltcrender.exact import render_point_light  # noqa: E402
-from reconstruct import load_model, procedural  # noqa: E402
+from reconstruct import baselines, load_model, outside_set, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
 from reconstruct.metrics import image_rmse, map_rmse  # noqa: E402
 
 # Novel point lights for re-rendering (world positions, unit radiant intensity scaled below).
 RELIGHT_POSITIONS = ((0.0, 0.0, 1.0), (-0.6, 0.4, 0.8), (0.5, -0.5, 0.6))
 RELIGHT_INTENSITY = 0.6
+MEAN_MAPS_MATERIALS = 256  # training materials the image-free mean maps are averaged over
 
 
 def capture_identity(model) -> tuple[bytes, str, dict]:
@@ -39,19 +43,39 @@ def capture_identity(model) -> tuple[bytes, str, dict]:
     return model.pattern.numpy().tobytes(), model.pattern_kind.split(":")[0], model.setup.to_dict()
 
 
-def exact_inputs(model, maps: torch.Tensor, seeds: list[int], cache: Path) -> tuple[torch.Tensor, bool]:
-    """The exact-rendered inputs of ``maps`` (the held-out ``seeds``) under the model's pattern
-    and setup (the point light for a point-light model), from ``cache`` when there; and whether
-    they came from it."""
-    pattern, kind, setup = capture_identity(model)
-    key = hashlib.sha1(pattern + repr((seeds, kind, tuple(maps.shape), setup)).encode())
-    path = Path(cache) / f"exact_inputs_{key.hexdigest()[:16]}.pt"
-    if path.exists():
-        return torch.load(path, weights_only=True), True
-    images = render_images(maps, model.pattern, model.setup, "exact", kind=model.pattern_kind)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(images, path)
-    return images, False
+def exact_inputs(model, maps: torch.Tensor, seeds: list, cache: Path) -> tuple[torch.Tensor, bool]:
+    """The exact-rendered inputs of ``maps [B, 10, H, W]`` under the model's pattern and setup (the
+    point light for a point-light model), through :func:`exact_renders`."""
+    return exact_renders(maps, seeds, model.pattern, model.setup, model.pattern_kind, cache)
+
+
+def exact_renders(maps: torch.Tensor, names: list, pattern: torch.Tensor, setup, kind: str,
+                  cache: Path) -> tuple[torch.Tensor, bool]:
+    """``maps [B, 10, H, W]`` (named by ``names``: held-out seeds or outside-set names, for the
+    progress lines) rendered by the exact renderer under ``pattern`` and ``setup`` (``kind`` as in
+    ``patterns.render_under``), one cache file per material under ``cache``, keyed by the material's
+    own bytes and the capture (so any subset or superset of a set shares them, and a changed
+    material is never served stale); and whether all of them came from the cache."""
+    capture = hashlib.sha1(pattern.detach().float().numpy().tobytes()
+                           + repr((kind.split(":")[0], setup.to_dict())).encode()).digest()
+    images, all_cached = [], True
+    for name, one in zip(names, maps, strict=True):
+        one = one[None].contiguous()
+        key = hashlib.sha1(capture + one.numpy().tobytes() + repr(tuple(one.shape)).encode()).hexdigest()
+        path = Path(cache) / f"exact_input_{key[:20]}.pt"
+        if path.exists():
+            images.append(torch.load(path, weights_only=True))
+            continue
+        all_cached = False
+        start = time.perf_counter()
+        image = render_images(one, pattern, setup, "exact", kind=kind)
+        print(f"  exact render of {name}: {time.perf_counter() - start:.1f} s", flush=True)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
+        torch.save(image, tmp)
+        os.replace(tmp, path)
+        images.append(image)
+    return torch.cat(images), all_cached
 
 
 def relight_rmse(pred: torch.Tensor, maps: torch.Tensor, setup) -> float:
@@ -59,6 +83,10 @@ def relight_rmse(pred: torch.Tensor, maps: torch.Tensor, setup) -> float:
     errors = [image_rmse(render_point_light(pred, pos, RELIGHT_INTENSITY, setup),
                          render_point_light(maps, pos, RELIGHT_INTENSITY, setup)) for pos in RELIGHT_POSITIONS]
     return sum(errors) / len(errors)
+
+
+def row(name: str, pred: torch.Tensor, maps: torch.Tensor, setup) -> tuple[str, dict, float]:
+    return name, map_rmse(pred, maps), relight_rmse(pred, maps, setup)
 
 
 def main() -> None:
@@ -71,25 +99,49 @@ def main() -> None:
     size = int(model.info.get("size", 128))
     seeds = procedural.test_seeds(args.count)
     maps = procedural.generate_batch(seeds, size)
+    names, outside = outside_set.outside_materials(size)
     start = time.perf_counter()
     exact, cached = exact_inputs(model, maps, seeds, Path(args.cache))
     exact_seconds = time.perf_counter() - start
+    start = time.perf_counter()
+    outside_exact, outside_cached = exact_inputs(model, outside, names, Path(args.cache))
+    outside_seconds = time.perf_counter() - start
     online = render_images(maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
     pred_exact = predict_batched(model, exact)
     pred_online = predict_batched(model, online)
-    rows = []
-    for name, pred in (("exact-rendered inputs", pred_exact), ("online (LTC) inputs", pred_online)):
-        rows.append((name, map_rmse(pred, maps), relight_rmse(pred, maps, model.setup)))
+    pred_outside = predict_batched(model, outside_exact)
+    train = procedural.generate_batch([procedural.train_seed(i) for i in range(MEAN_MAPS_MATERIALS)], size)
+    mean = baselines.mean_maps(train)
+    constant = baselines.best_constant_material(outside)
+    rows = [row("held-out, model, exact-rendered inputs", pred_exact, maps, model.setup),
+            row("held-out, model, online (LTC) inputs", pred_online, maps, model.setup),
+            row(f"held-out, mean maps ({MEAN_MAPS_MATERIALS} training materials, no image)",
+                baselines.predict_mean_maps(mean, maps), maps, model.setup),
+            row("outside set, model, exact-rendered inputs", pred_outside, outside, model.setup),
+            row("outside set, best constant material for the set (no image)",
+                baselines.predict_mean_maps(constant, outside), outside, model.setup),
+            row(f"outside set, mean maps ({MEAN_MAPS_MATERIALS} training materials, no image)",
+                baselines.predict_mean_maps(mean, outside), outside, model.setup)]
+    ratio = rows[3][1]["average"] / rows[4][1]["average"]
     lines = [f"Command: `python benchmarks/bench_model.py{' --model ' + args.model if args.model else ''} "
              f"--count {args.count}`; model: {model.info}; {len(seeds)} held-out procedural materials "
-             f"(seeds {seeds[0]}..{seeds[-1]}) at {size} x {size}; exact inputs took {exact_seconds:.0f} s "
-             f"(cached: {cached}).", "",
-             "| inputs | normal | diffuse | roughness | specular | average | re-render (3 point lights) |",
+             f"(seeds {seeds[0]}..{seeds[-1]}) and the {len(names)} materials of the frozen outside set "
+             f"(`reconstruct/outside_set.py`) at {size} x {size}; exact inputs took {exact_seconds:.0f} s "
+             f"and {outside_seconds:.0f} s (all cached: {cached}, {outside_cached}).", "",
+             "| set, predictor | normal | diffuse | roughness | specular | average | re-render (3 point lights) |",
              "|---|---|---|---|---|---|---|"]
     for name, m, relit in rows:
         lines.append(f"| {name} | {m['normal']:.4f} | {m['diffuse']:.4f} | {m['roughness']:.4f} | "
                      f"{m['specular']:.4f} | {m['average']:.4f} | {relit:.4f} |")
-    text = "## Trained model on the held-out set\n\n" + "\n".join(lines)
+    lines += ["", f"Outside set: the model's average map RMSE is {ratio:.2f}x the best constant material's "
+              "(issue 15's target: <= 0.8x, then 0.5x). Per material (average map RMSE):", "",
+              "| outside material | model | best constant | mean maps |", "|---|---|---|---|"]
+    for k, name in enumerate(names):
+        one = outside[k:k + 1]
+        lines.append(f"| {name} | {map_rmse(pred_outside[k:k + 1], one)['average']:.4f} | "
+                     f"{map_rmse(baselines.predict_mean_maps(constant, one), one)['average']:.4f} | "
+                     f"{map_rmse(baselines.predict_mean_maps(mean, one), one)['average']:.4f} |")
+    text = "## Trained model on the held-out set and the outside set\n\n" + "\n".join(lines)
     print(text)
     write_section(ROOT / "BENCHMARKS.md", "model", text)
 
