@@ -17,7 +17,7 @@ ZERO_NORMAL = 1e-6  # a normal shorter than this has no direction at all
 _RANGES = (("diffuse albedo", slice(3, 6)), ("roughness", slice(6, 7)), ("specular albedo", slice(7, 10)))
 
 
-def _native(value, name: str, ndim: int) -> np.ndarray:
+def as_numpy(value, name: str, ndim: int) -> np.ndarray:
     """``value`` (tensor or array-like) as a numpy array of its own float type, without a copy
     where it already is one."""
     if isinstance(value, torch.Tensor):
@@ -53,7 +53,7 @@ def _surely_valid(a: np.ndarray) -> bool:
 def check_svbrdf(svbrdf, name: str = "svbrdf") -> None:
     """Raise ValueError unless ``svbrdf`` (a tensor or array ``[B, 10, H, W]``) is finite, has
     unit normals (within :data:`NORMAL_TOLERANCE`) and albedos and roughness in [0, 1]."""
-    a = _native(svbrdf, name, 4)
+    a = as_numpy(svbrdf, name, 4)
     if a.shape[1] != SVBRDF_CHANNELS:
         raise ValueError(f"{name}: expected {SVBRDF_CHANNELS} channels, shape [B, 10, H, W], got {list(a.shape)}")
     if _surely_valid(a):  # the common case, without the passes below
@@ -79,7 +79,7 @@ def check_svbrdf(svbrdf, name: str = "svbrdf") -> None:
 
 def check_pattern(pattern, name: str = "pattern") -> None:
     """Raise ValueError unless ``pattern`` (a tensor or array ``[3, Hp, Wp]``) is finite and in [0, 1]."""
-    p = _native(pattern, name, 3)
+    p = as_numpy(pattern, name, 3)
     if p.shape[0] != 3:
         raise ValueError(f"{name}: expected shape [3, Hp, Wp], got {list(p.shape)}")
     if p.min() >= 0 and p.max() <= 1:  # also finite: NaN propagates to min and max

@@ -37,7 +37,7 @@ import numpy as np
 import torch
 
 from . import runtime
-from .checks import check_pattern, check_svbrdf
+from .checks import as_numpy, check_pattern, check_svbrdf
 from .geometry import CaptureSetup
 
 ALPHA_MIN = 2.5e-3  # kernels/brdf.h
@@ -50,17 +50,8 @@ _KERNEL_FILE = "exact_render.cl"
 
 # ---------------------------------------------------------------------------------- input checks
 def _as_array(name: str, value, ndim: int) -> np.ndarray:
-    if isinstance(value, torch.Tensor):
-        array = value.detach().to("cpu", torch.float64).numpy()
-    else:
-        try:
-            array = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name}: expected a tensor of numbers ({exc})") from exc
-    if array.ndim != ndim:
-        raise ValueError(f"{name}: expected {ndim} dimensions, got shape {tuple(array.shape)}")
-    if array.size == 0:
-        raise ValueError(f"{name}: empty tensor, shape {tuple(array.shape)}")
+    """``value`` as a finite float64 array of ``ndim`` dimensions, else ValueError naming it."""
+    array = np.asarray(as_numpy(value, name, ndim), dtype=np.float64)
     if not np.all(np.isfinite(array)):
         raise ValueError(f"{name}: contains NaN or inf ({int(np.sum(~np.isfinite(array)))} values)")
     return array
