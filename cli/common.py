@@ -1,14 +1,17 @@
-"""What every command shares: one-line errors with exit status 2, progress, atomic outputs."""
+"""What every command shares: one-line errors with exit status 2, the argument types (numbers, sizes,
+lists, output files), progress."""
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Generic, TypeVar
 
 from ltcrender.errors import DeviceError, InputError
 
@@ -27,14 +30,95 @@ class Parser(argparse.ArgumentParser):
         sys.exit(EXIT_BAD_INPUT)
 
 
-def positive_int(text: str) -> int:
+# ----------------------------------------------------------------------------- argument types
+# Every command's ``type=`` parsers. A refusal reads "expected WHAT, got 'TEXT'"; argparse puts
+# "argument --name: " before it and Parser.error makes it one line with exit status 2.
+N = TypeVar("N", int, float)
+
+
+def _refusal(what: str, text: str) -> argparse.ArgumentTypeError:
+    return argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+
+
+class Number(Generic[N]):
+    """``kind(text)``, finite and accepted by ``accept``; ``what`` names what is expected."""
+
+    def __init__(self, kind: Callable[[str], N], what: str, accept: Callable[[N], bool] = lambda v: True) -> None:
+        self.kind, self.what, self.accept = kind, what, accept
+
+    def __call__(self, text: str) -> N:
+        try:
+            value = self.kind(text)
+        except ValueError:
+            raise _refusal(self.what, text) from None
+        if not (math.isfinite(value) and self.accept(value)):
+            raise _refusal(self.what, text)
+        return value
+
+
+class Numbers:
+    """Comma-separated finite floats (blank items, as after a trailing comma, skipped), ``count``
+    of them if given, each accepted by ``accept``."""
+
+    def __init__(self, what: str, count: int | None = None, accept: Callable[[float], bool] = lambda v: True) -> None:
+        self.what, self.count, self.accept = what, count, accept
+
+    def __call__(self, text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(v) for v in text.split(",") if v.strip())
+        except ValueError:
+            raise _refusal(self.what, text) from None
+        if (not values or (self.count is not None and len(values) != self.count)
+                or not all(math.isfinite(v) and self.accept(v) for v in values)):
+            raise _refusal(self.what, text)
+        return values
+
+
+class OrWord:
+    """``word`` itself, or what ``parse`` makes of any other text."""
+
+    def __init__(self, word: str, parse: Number | Numbers) -> None:
+        self.word, self.parse, self.what = word, parse, f"{parse.what} or {word!r}"
+
+    def __call__(self, text: str):
+        if text == self.word:
+            return text
+        try:
+            return self.parse(text)
+        except argparse.ArgumentTypeError:
+            raise _refusal(self.what, text) from None
+
+
+def integer_in(low: int, high: int) -> Number[int]:
+    """An integer from ``low`` to ``high``, both included."""
+    return Number(int, f"an integer from {low} to {high}", lambda v: low <= v <= high)
+
+
+def number_in(low: float, high: float) -> Number[float]:
+    """A number from ``low`` to ``high``, both included."""
+    return Number(float, f"a number from {low:g} to {high:g}", lambda v: low <= v <= high)
+
+
+positive_int = Number(int, "a positive integer", lambda v: v > 0)
+non_negative_int = Number(int, "an integer >= 0", lambda v: v >= 0)
+positive_float = Number(float, "a positive number", lambda v: v > 0)
+non_negative_float = Number(float, "a number >= 0", lambda v: v >= 0)
+field_of_view = Number(float, "a field of view in degrees, above 0 and below 180", lambda v: 0 < v < 180)
+non_negative_list = Numbers("comma-separated numbers >= 0", accept=lambda v: v >= 0)
+pixel_box = Numbers("four numbers X0,Y0,X1,Y1 in pixels", count=4)
+
+MAX_PIXELS = 32768  # per side of a screen: far beyond any display, so a typo is caught
+
+
+def pixel_size(text: str) -> tuple[int, int]:
+    """``WxH`` in pixels, e.g. ``2048x1536`` (``*`` or ``X`` also separate)."""
     try:
-        value = int(text)
+        w, h = (int(p) for p in text.lower().replace("*", "x").split("x"))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
+        raise _refusal("WIDTHxHEIGHT in pixels, e.g. 2048x1536", text) from None
+    if not (1 <= w <= MAX_PIXELS and 1 <= h <= MAX_PIXELS):
+        raise _refusal(f"pixel counts from 1 to {MAX_PIXELS}", text)
+    return w, h
 
 
 def writable_file(text: str) -> Path:

@@ -5,12 +5,16 @@ from __future__ import annotations
 import shlex
 import sys
 
-from cli.common import Parser, Progress, positive_int, run, writable_file
+from cli.common import Number, Parser, Progress, number_in, positive_int, run, writable_file
 
 EXAMPLE = """example:
   ltc-fit --size 64 --out ltc_64.exr --report ltc_64.png
   ltc-fit --size 32 --masking schlick-ggx --out ltc_schlick.npz --validate 200
 """
+
+# fitting.FitOptions' limits, checked as the arguments are read (before any work, one line)
+TABLE_SIZE = Number(int, "an integer >= 2", lambda v: v >= 2)
+SAMPLES = Number(int, "a positive multiple of 4", lambda v: v > 0 and v % 4 == 0)
 
 
 def build_parser() -> Parser:
@@ -18,8 +22,8 @@ def build_parser() -> Parser:
 
     p = Parser(prog="ltc-fit", description="Fit an LTC table (M^-1, norm, Fresnel) for Cook-Torrance "
                "with GGX, on a (roughness, sqrt(1 - cos theta_v)) grid.", epilog=EXAMPLE)
-    p.add_argument("--size", type=positive_int, default=64, help="cells per axis (default 64)")
-    p.add_argument("--samples", type=positive_int, default=32,
+    p.add_argument("--size", type=TABLE_SIZE, default=64, help="cells per axis (default 64)")
+    p.add_argument("--samples", type=SAMPLES, default=32,
                    help="samples per axis of each error integral, a multiple of 4 (default 32)")
     p.add_argument("--masking", choices=list(fitting.MASKINGS), default="height-correlated",
                    help="masking-shadowing term (default height-correlated Smith)")
@@ -33,9 +37,9 @@ def build_parser() -> Parser:
     p.add_argument("--error-power", type=int, choices=(1, 2, 3), default=1,
                    help="exponent p of the fit objective integral |f cos - norm D|^p (default 1; "
                         "Heitz et al.'s fitLTC uses 3)")
-    p.add_argument("--fresnel-f0", type=float, default=0.0,
+    p.add_argument("--fresnel-f0", type=number_in(0, 1), default=0.0,
                    help="also fit the lobe weighted by Schlick's F with this F0 (default 0: off)")
-    p.add_argument("--fresnel-weight", type=float, default=1.0,
+    p.add_argument("--fresnel-weight", type=number_in(0, 1000), default=1.0,
                    help="weight of that Schlick term against the F = 1 term (default 1)")
     p.add_argument("--precision", choices=("float", "double"), default="float",
                    help="floating-point type of the OpenCL error integrals and the fit (default float; double "
@@ -52,12 +56,6 @@ def main(argv: list[str] | None = None) -> int:
         from ltcrender.errors import InputError
         from ltcrender.tables import LTCTable
 
-        if args.samples % 4:
-            raise InputError(f"--samples: must be a multiple of 4, got {args.samples}")
-        if args.size < 2:
-            raise InputError(f"--size: must be at least 2, got {args.size}")
-        if not 0 <= args.fresnel_weight <= 1000:
-            raise InputError(f"--fresnel-weight: must be in [0, 1000], got {args.fresnel_weight}")
         if args.out.suffix.lower() not in (".exr", ".npz"):
             raise InputError(f"{args.out}: table files must end in .exr or .npz")
         opts = fitting.FitOptions(size=args.size, samples=args.samples, masking=args.masking,

@@ -8,7 +8,17 @@ import shlex
 import sys
 import time
 
-from cli.common import Parser, positive_int, run, writable_file
+from cli.common import (
+    Number,
+    Parser,
+    field_of_view,
+    integer_in,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    run,
+    writable_file,
+)
 
 PROG = "python -m reconstruct.scene"
 EXAMPLE = f"""example:
@@ -22,46 +32,34 @@ sensor noise, sRGB, 8-bit JPEG with the field of view in EXIF. --truth writes th
 """
 
 
-def _number(kind: type, check, what: str):
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
-        if not (math.isfinite(value) and check(value)):
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text}")
-        return value
-    return parse
-
-
 def build_parser() -> Parser:
     p = Parser(prog=PROG, description="Simulate a photograph of a capture: table, marker frame and a "
                "procedural sample under the model's light pattern.", epilog=EXAMPLE)
-    p.add_argument("--seed", type=_number(int, lambda v: v >= 0, "an integer >= 0"), required=True,
+    p.add_argument("--seed", type=non_negative_int, required=True,
                    help="procedural material seed (reconstruct.procedural; test_seeds() are held out)")
     p.add_argument("--out", type=writable_file, required=True, help="output photo, .jpg/.jpeg or linear .exr")
     p.add_argument("--width", type=positive_int, default=1600, help="photo width in pixels (default 1600)")
     p.add_argument("--height", type=positive_int, default=1200, help="photo height in pixels (default 1200)")
-    p.add_argument("--fov", type=_number(float, lambda v: 0 < v < 180, "degrees in (0, 180)"), default=70.0,
+    p.add_argument("--fov", type=field_of_view, default=70.0,
                    help="horizontal field of view in degrees (default 70)")
-    p.add_argument("--yaw", type=_number(float, lambda v: abs(v) <= 180, "degrees"), default=0.0,
+    p.add_argument("--yaw", type=Number(float, "degrees from -180 to 180", lambda v: abs(v) <= 180), default=0.0,
                    help="camera turned about its optical axis, degrees (default 0)")
-    p.add_argument("--tilt", type=_number(float, lambda v: abs(v) < 30, "degrees below 30"), nargs=2,
+    p.add_argument("--tilt", type=Number(float, "degrees between -30 and 30", lambda v: abs(v) < 30), nargs=2,
                    default=(0.0, 0.0), metavar=("X", "Y"), help="camera tilted about its x and y axes, degrees")
     p.add_argument("--frame", action=argparse.BooleanOptionalAction, default=True,
                    help="lay the printed marker frame around the sample (default on)")
     p.add_argument("--model", help="model file whose pattern and setup light the scene (default: the shipped one)")
     p.add_argument("--size", type=positive_int, default=256, help="material map resolution (default 256)")
-    p.add_argument("--table-seed", type=_number(int, lambda v: v >= 0, "an integer >= 0"), default=0,
+    p.add_argument("--table-seed", type=non_negative_int, default=0,
                    help="procedural wooden table (default 0)")
-    p.add_argument("--exposure", type=_number(float, lambda v: v > 0, "a positive number"), default=1.0,
+    p.add_argument("--exposure", type=positive_float, default=1.0,
                    help="photo = exposure x radiance (default 1: the screen's white would read 1.0)")
     p.add_argument("--noise", action=argparse.BooleanOptionalAction, default=True, help="sensor noise (default on)")
     p.add_argument("--noise-seed", type=int, default=0, help="seed of the sensor noise (default 0)")
-    p.add_argument("--supersample", type=_number(int, lambda v: 1 <= v <= 64, "an integer in 1..64"),
+    p.add_argument("--supersample", type=integer_in(1, 64),
                    help="exact renderer's sub-samples per screen texel axis for the sample (default: its "
                    "automatic choice, up to 5 for glossy maps and the slowest part; 2 is ~6 x faster)")
-    p.add_argument("--quality", type=_number(int, lambda v: 1 <= v <= 100, "1..100"), default=92,
+    p.add_argument("--quality", type=integer_in(1, 100), default=92,
                    help="JPEG quality (default 92)")
     p.add_argument("--truth", help="also write the material's maps to this folder (normal/diffuse/roughness/"
                    "specular PNGs and maps.exr)")

@@ -3,10 +3,9 @@ capture-perturbation sweep."""
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from cli.common import Parser, Progress, positive_int, run
+from cli.common import Parser, Progress, non_negative_list, positive_int, run
 
 EXAMPLE = """examples:
   svbrdf-eval procedural:8 --out runs/eval_shipped                 # 8 held-out procedural materials
@@ -23,16 +22,6 @@ normal distributions the perturbations are drawn from (the paper's Fig. 5): scre
 and y in degrees, screen shift in x and y as a fraction of the screen size l, and a relative
 intensity bias.
 """
-
-
-def float_list(text: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-    if not values or any(not v >= 0 or v == float("inf") for v in values):
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers >= 0, got {text!r}")
-    return values
 
 
 def build_parser() -> Parser:
@@ -53,10 +42,11 @@ def build_parser() -> Parser:
     p.add_argument("--limit", type=positive_int, help="evaluate only the first N materials")
     p.add_argument("--grid-rows", type=positive_int, default=16, help="materials drawn in grid.png (default 16)")
     p.add_argument("--perturb", action="store_true", help="run the capture-perturbation sweep (Fig. 5)")
-    p.add_argument("--tilt", type=float_list, default=None, help=f"tilt sigmas, degrees (default {default('tilt')})")
-    p.add_argument("--shift", type=float_list, default=None,
+    p.add_argument("--tilt", type=non_negative_list, default=None,
+                   help=f"tilt sigmas, degrees (default {default('tilt')})")
+    p.add_argument("--shift", type=non_negative_list, default=None,
                    help=f"shift sigmas, fractions of l (default {default('shift')})")
-    p.add_argument("--intensity", type=float_list, default=None,
+    p.add_argument("--intensity", type=non_negative_list, default=None,
                    help=f"relative intensity bias sigmas (default {default('intensity')})")
     p.add_argument("--seed", type=int, default=0, help="seed of the perturbation draws (default 0)")
     return p

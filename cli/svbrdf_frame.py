@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 
-from cli.common import Parser, run, writable_file
+from cli.common import Parser, positive_float, run, writable_file
 
 EXAMPLE = """example:
   svbrdf-frame --out frame.pdf --sample-mm 100          # one A4 page; print at 100 %
@@ -17,16 +16,6 @@ square opening (exactly --sample-mm wide) and lay the frame flat around the samp
 {ratio:.2f} times the sample's width: up to a {largest} mm sample fits on A4; a larger one gets a page of
 its own size (and a warning).
 """
-
-
-def positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
-    return value
 
 
 def build_parser() -> Parser:

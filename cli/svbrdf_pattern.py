@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from pathlib import Path
 
-from cli.common import Parser, run, writable_file
+from cli.common import Parser, pixel_size, positive_float, run, writable_file
 
 EXAMPLE = """orientation:
   The pattern is defined as seen from above through the screen (row 0 = +y edge, column 0 = -x
@@ -25,28 +24,6 @@ example:
 """
 
 
-def screen_px(text: str) -> tuple[int, int]:
-    """``WxH`` in pixels, e.g. ``2048x1536``."""
-    parts = text.lower().replace("*", "x").split("x")
-    try:
-        w, h = (int(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, e.g. 2048x1536, got {text!r}") from None
-    if w <= 0 or h <= 0 or w > 32768 or h > 32768:
-        raise argparse.ArgumentTypeError(f"expected pixel counts from 1 to 32768, got {text!r}")
-    return w, h
-
-
-def positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (value > 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
-
-
 def output_stem(text: str) -> str:
     """An output name whose NAME.png and NAME.html can be written (checked before any work)."""
     for ext in (".png", ".html"):
@@ -59,7 +36,7 @@ def build_parser() -> Parser:
                "on a screen (PNG and a self-contained HTML page) and print the capture set-up.",
                epilog=EXAMPLE)
     p.add_argument("--model", help="model file (default: the model shipped with the package)")
-    p.add_argument("--screen-px", type=screen_px, required=True, metavar="WxH",
+    p.add_argument("--screen-px", type=pixel_size, required=True, metavar="WxH",
                    help="the display's resolution in pixels, width x height as the picture will be shown")
     p.add_argument("--screen-cm", type=positive_float, metavar="W",
                    help="physical width of the display's picture in cm (the W pixels): print lengths in cm")

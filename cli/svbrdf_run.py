@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from cli.common import Parser, positive_int, run
+from cli.common import (
+    OrWord,
+    Parser,
+    field_of_view,
+    non_negative_float,
+    pixel_box,
+    positive_float,
+    positive_int,
+    run,
+)
 
 EXAMPLE = """examples:
   svbrdf-run photo.jpg --out maps/                       # FOV from EXIF, the model's geometry
@@ -29,41 +37,6 @@ summary.png material.mtlx into --out.
 """
 
 
-def _box(text: str) -> tuple[float, float, float, float]:
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X0,Y0,X1,Y1 in pixels, got {text!r}") from None
-    if len(values) != 4:
-        raise argparse.ArgumentTypeError(f"expected four numbers X0,Y0,X1,Y1, got {text!r}")
-    return values  # type: ignore[return-value]
-
-
-def _white_balance(text: str):
-    return "frame" if text == "frame" else _box(text)
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
-
-
-def _exposure(text: str):
-    return "auto" if text == "auto" else _positive(text)
-
-
-def _fov(text: str) -> float:
-    value = _positive(text)
-    if value >= 180:
-        raise argparse.ArgumentTypeError(f"a field of view must be below 180 degrees, got {text}")
-    return value
-
-
 def build_parser() -> Parser:
     p = Parser(prog="svbrdf-run", description="Estimate the SVBRDF maps of a flat material from one photo "
                "taken under the learned light pattern (see svbrdf-pattern).", epilog=EXAMPLE)
@@ -72,13 +45,16 @@ def build_parser() -> Parser:
     p.add_argument("--model", help="model file from svbrdf-train (default: the shipped model)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--markers", action="store_true", help="find the sample by the printed marker frame")
-    where.add_argument("--crop", type=_box, metavar="X0,Y0,X1,Y1", help="the sample's pixel rectangle")
-    p.add_argument("--screen", type=_positive, metavar="L", help="screen side length (any unit)")
-    p.add_argument("--distance", type=_positive, metavar="H", help="screen (and camera) height above the sample")
-    p.add_argument("--gap", type=float, metavar="D", help="gap between the camera and the screen's near edge")
-    p.add_argument("--fov", type=_fov, metavar="DEG", help="the photo's horizontal field of view (default: EXIF)")
-    p.add_argument("--exposure", type=_exposure, default=1.0, metavar="K|auto", help="exposure (see below)")
-    p.add_argument("--white-balance", type=_white_balance, metavar="X0,Y0,X1,Y1|frame",
+    where.add_argument("--crop", type=pixel_box, metavar="X0,Y0,X1,Y1", help="the sample's pixel rectangle")
+    p.add_argument("--screen", type=positive_float, metavar="L", help="screen side length (any unit)")
+    p.add_argument("--distance", type=positive_float, metavar="H", help="screen (and camera) height above the sample")
+    p.add_argument("--gap", type=non_negative_float, metavar="D",
+                   help="gap between the camera and the screen's near edge")
+    p.add_argument("--fov", type=field_of_view, metavar="DEG",
+                   help="the photo's horizontal field of view (default: EXIF)")
+    p.add_argument("--exposure", type=OrWord("auto", positive_float), default=1.0, metavar="K|auto",
+                   help="exposure (see below)")
+    p.add_argument("--white-balance", type=OrWord("frame", pixel_box), metavar="X0,Y0,X1,Y1|frame",
                    help="neutralise a grey-card region, or the frame's white paper (with --markers)")
     p.add_argument("--size", type=positive_int, help="output resolution (default: the model's; larger is tiled)")
     p.add_argument("--force", action="store_true", help="run even for a geometry the model was not trained for")
@@ -96,8 +72,6 @@ def main(argv: list[str] | None = None) -> int:
 
         if args.white_balance == "frame" and not args.markers:
             raise InputError("--white-balance frame needs --markers (the frame's paper is found through them)")
-        if args.gap is not None and args.gap < 0:
-            raise InputError(f"--gap must be >= 0, got {args.gap}")
         out = check_output_folder(args.out)  # before any work; the folder is made when the maps are written
         model = load_model(args.model)
         mode = "markers" if args.markers else "crop" if args.crop else "fov"
