@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> int:
         from reconstruct import load_model
-        from reconstruct.exports import OutputFolder
+        from reconstruct.outputs import OutputFolder
         from reconstruct.imageio import atomic_write, write_png
         from reconstruct.model import default_model_path
         from reconstruct.pattern_display import capture_plan, display_image, html_page

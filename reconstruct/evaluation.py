@@ -40,7 +40,7 @@ from ltcrender.errors import InputError
 from ltcrender.fileio import output_folder
 from ltcrender.geometry import CaptureSetup
 
-from . import patterns, procedural
+from . import patterns, procedural, sheet
 from .encoding import MAP_SLICES, NORMAL, SVBRDF_CHANNELS, encode_svbrdf, linear_to_srgb
 from .imageio import atomic_write, write_png
 from .material_io import EXR_FILE, PNG_FILES, load_material
@@ -372,48 +372,39 @@ def results_markdown(ev: Evaluation, title: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
-def _tile(chw: torch.Tensor, side: int) -> np.ndarray:
-    """An encoded image ``[1 or 3, H, W]`` in [0, 1] as an 8-bit RGB tile ``[side, side, 3]``."""
-    img = chw.expand(3, -1, -1).permute(1, 2, 0).clamp(0, 1).numpy()
-    img = np.rint(img * 255).astype(np.uint8)
-    if img.shape[0] != side:
-        img = cv2.resize(img, (side, side), interpolation=cv2.INTER_NEAREST)
-    return img
-
-
-def _label(width: int, height: int, text: str, scale: float) -> np.ndarray:
-    strip = np.full((height, width, 3), 255, np.uint8)
-    cv2.putText(strip, text, (3, height - 5), cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 1, cv2.LINE_AA)
-    return strip
-
-
 GRID_COLUMNS = ("input", "re-render", "GT normal", "GT diffuse", "GT rough.", "GT spec.",
                 "pred normal", "pred diffuse", "pred rough.", "pred spec.")
+
+
+def grid_style(side: int) -> sheet.Style:
+    """The grid's look for tiles of ``side`` pixels: white, black captions scaled with the tiles."""
+    return sheet.Style(background=1.0, gap=2, caption_height=int(round(18 * side / GRID_TILE_MIN)),
+                       caption_background=1.0, ink=0.0, font_scale=0.4 * side / GRID_TILE_MIN, text_left=3,
+                       text_bottom=5)
+
+
+def _tile(chw: torch.Tensor, side: int, style: sheet.Style) -> np.ndarray:
+    """An encoded image ``[1 or 3, H, W]`` in [0, 1] as a ``[side, side, 3]`` tile (nearest-neighbour
+    enlarged: texels stay visible)."""
+    return sheet.fit(chw.expand(3, -1, -1).permute(1, 2, 0).clamp(0, 1).numpy(), side, style)[0]
 
 
 def grid_image(ev: Evaluation, max_rows: int = 16) -> np.ndarray:
     """Per material a row: input | re-render (sRGB) | GT maps | predicted maps (encoded as on
     disk); a header of column names and a name strip above each row. ``[H, W, 3]`` uint8."""
     side = max(ev.size, GRID_TILE_MIN)
-    scale = 0.4 * side / GRID_TILE_MIN
-    label_h = int(round(18 * side / GRID_TILE_MIN))
-    gap = 2
-    width = len(GRID_COLUMNS) * side + (len(GRID_COLUMNS) - 1) * gap
-    header = np.full((label_h, width, 3), 255, np.uint8)
-    for c, name in enumerate(GRID_COLUMNS):
-        header[:, c * (side + gap):c * (side + gap) + side] = _label(side, label_h, name, scale)
+    style = grid_style(side)
+    header = sheet.row([sheet.caption(name, side, style) for name in GRID_COLUMNS], style)
     parts = [header]
     enc_gt, enc_pred = encode_svbrdf(ev.maps), encode_svbrdf(ev.predictions)
     for i, row in enumerate(ev.rows[:max_rows]):
-        parts.append(_label(width, label_h, f"{row['material']}: map RMSE {row['average']:.3f}, re-render "
-                            f"rel. {row['render_rel']:.3f}, SSIM {row['ssim_render']:.3f}", scale))
+        parts.append(sheet.caption(f"{row['material']}: map RMSE {row['average']:.3f}, re-render "
+                                   f"rel. {row['render_rel']:.3f}, SSIM {row['ssim_render']:.3f}", header.shape[1],
+                                   style))
         tiles = [linear_to_srgb(ev.inputs[i]), linear_to_srgb(ev.rerenders[i])]
         tiles += [enc_gt[i, sl] for sl in MAP_SLICES.values()] + [enc_pred[i, sl] for sl in MAP_SLICES.values()]
-        line = np.full((side, width, 3), 255, np.uint8)
-        for c, t in enumerate(tiles):
-            line[:, c * (side + gap):c * (side + gap) + side] = _tile(t, side)
-        parts.append(line)
-    return np.concatenate(parts, axis=0)
+        parts.append(sheet.row([_tile(t, side, style) for t in tiles], style))
+    return np.rint(sheet.column(parts, style, gap=0) * 255).astype(np.uint8)
 
 
 def write_evaluation(ev: Evaluation, out: str | os.PathLike, title: str = "", max_rows: int = 16) -> list[Path]:

@@ -1,4 +1,5 @@
-"""Tests of reconstruct.exports: the files svbrdf-run writes, read back, and failure cleanup."""
+"""Tests of reconstruct.exports and the modules it joins (outputs, relight, tonemap, summary, sheet,
+materialx): the files svbrdf-run writes, read back, failure cleanup, and writing without OpenCL."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ import ltcrender
 from ltcrender import CaptureSetup
 from ltcrender.errors import InputError
 from ltcrender.exact import render_point_light
-from reconstruct import exports
+from reconstruct import exports, outputs, sheet, summary
 from reconstruct.exports import (
     MTLX_FILE,
     OUTPUT_FILES,
@@ -153,7 +154,7 @@ def test_relight_lights_give_the_stated_irradiance_to_a_white_lambertian():
 def test_failed_write_leaves_nothing_and_keeps_old_files(tmp_path, model, material, monkeypatch):
     crop = torch.rand(1, 3, SIZE, SIZE) * 0.2
     calls = {"n": 0}
-    real = exports.write_png
+    real = outputs.write_png
 
     def failing_write_png(path, image, bits=8):
         calls["n"] += 1
@@ -161,7 +162,7 @@ def test_failed_write_leaves_nothing_and_keeps_old_files(tmp_path, model, materi
             raise OSError(28, "No space left on device", path)
         real(path, image, bits=bits)
 
-    monkeypatch.setattr(exports, "write_png", failing_write_png)
+    monkeypatch.setattr(outputs, "write_png", failing_write_png)
     fresh = tmp_path / "fresh"
     with pytest.raises(OSError):
         write_outputs(fresh, material, crop, model)
@@ -221,7 +222,7 @@ def test_crop_outline_is_drawn_where_the_corners_are():
     photo = np.zeros((100, 200, 3), np.float32)
     photo[40:60, 90:110] = 1.0  # something bright, so the exposure is finite
     corners = [(20, 10), (180, 10), (180, 90), (20, 90)]
-    panel = exports._photo_panel(photo, corners, None, 200)  # scale 1, offset (0, 50)
+    panel = summary.photo_panel(photo, corners, None, 200)  # scale 1, offset (0, 50)
     green = (panel[..., 1] > 0.5) & (panel[..., 0] < 0.5) & (panel[..., 2] < 0.5)
     assert green[60, 100] and green[140, 100] and green[100, 20] and green[100, 180]  # edges' midpoints
     assert not green[100, 100] and not green[30, 100]
@@ -239,45 +240,125 @@ LONG_NOTES = [
 
 
 def test_notes_are_wrapped_to_the_panel_without_losing_a_word():
-    from reconstruct.exports import _NOTE_INDENT, _note_width, _wrap_note
-
     for note in LONG_NOTES:
         for scale in (0.42, 0.32):
-            lines = _wrap_note(note, 244, scale)
-            assert all(_note_width(line, scale) <= 244 for line in lines), lines
-            assert all(line.startswith(_NOTE_INDENT) for line in lines[1:])
+            lines = sheet.wrap_note(note, 244, scale)
+            assert all(sheet.note_width(line, scale) <= 244 for line in lines), lines
+            assert all(line.startswith(sheet.NOTE_INDENT) for line in lines[1:])
             if " " in note:
                 assert " ".join(" ".join(lines).split()) == note  # every word, in order
             else:  # one word longer than a line: broken, every character kept
                 assert "".join(line.strip() for line in lines) == note and len(lines) > 1
-    assert len(_wrap_note(LONG_NOTES[2], 244, 0.42)) > 1
+    assert len(sheet.wrap_note(LONG_NOTES[2], 244, 0.42)) > 1
 
 
 def test_the_notes_panel_keeps_its_text_inside_its_margins(monkeypatch):
-    from reconstruct.exports import _BACKGROUND, _text_panel
-
-    background = round(255 * _BACKGROUND) / 255
+    background = round(255 * summary.STYLE.background) / 255
     more = LONG_NOTES + LONG_NOTES[2:4]  # too many lines for the largest font
     for notes in (LONG_NOTES, more):
-        panel = _text_panel(notes, 256)
+        panel = sheet.text_panel(notes, 256, summary.STYLE)
         ink = np.abs(panel - background).max(axis=2) > 0.05
         assert not ink[:, -4:].any() and not ink[-3:].any()  # nothing cut at the right or bottom edge
         assert ink[:, 128:].any()  # long lines fill the width
     drawn: list[tuple[str, float]] = []
-    put_text = exports.cv2.putText
+    put_text = sheet.cv2.putText
 
     def recording(image, text, origin, font, scale, *args):
         drawn.append((text, scale))
         return put_text(image, text, origin, font, scale, *args)
 
-    monkeypatch.setattr(exports.cv2, "putText", recording)
-    _text_panel(more, 256)
+    monkeypatch.setattr(sheet.cv2, "putText", recording)
+    sheet.text_panel(more, 256, summary.STYLE)
     assert "".join("".join(t for t, _ in drawn).split()) == "".join("".join(more).split())
     scales = {scale for _, scale in drawn}
     assert len(scales) == 1 and scales.pop() < 0.42  # every word shown, in a smaller font
     drawn.clear()
-    panel = _text_panel([f"note {k}" for k in range(60)], 256)  # more than fit even at the smallest font
+    # more than fit even at the smallest font
+    panel = sheet.text_panel([f"note {k}" for k in range(60)], 256, summary.STYLE)
     texts = [t for t, _ in drawn]
     assert texts[:-1] == [f"note {k}" for k in range(len(texts) - 1)]
     assert texts[-1] == f"... {60 - len(texts) + 1} more lines"
     assert not (np.abs(panel - background).max(axis=2) > 0.05)[-3:].any()
+
+
+# ----------------------------------------------------------------------------- writing without OpenCL
+NO_OPENCL = r"""
+import os, sys, types
+import torch
+
+class NoOpenCL:  # as on a machine without pyopencl: importing it fails
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] == "pyopencl":
+            raise ImportError("no OpenCL on this machine")
+
+sys.meta_path.insert(0, NoOpenCL())
+from ltcrender.geometry import CaptureSetup
+from reconstruct.outputs import write_files
+from reconstruct.procedural import generate
+
+model = types.SimpleNamespace(pattern=torch.rand(3, 8, 8), setup=CaptureSetup(), info={"size": 16})
+paths = write_files(sys.argv[1], generate(3, 16)[None], torch.rand(1, 3, 40, 40), model, notes=["no renderer"])
+assert "pyopencl" not in sys.modules, "pyopencl was imported"
+print(" ".join(sorted(os.path.basename(p) for p in paths)))
+"""
+
+
+def test_writing_a_material_and_its_summary_needs_no_opencl(tmp_path):
+    out = tmp_path / "o"
+    result = subprocess.run([sys.executable, "-c", NO_OPENCL, str(out)], capture_output=True, text=True, timeout=120,
+                            cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert result.returncode == 0, result.stderr
+    written = ["diffuse.png", "maps.exr", "material.mtlx", "normal.png", "roughness.png", "specular.png",
+               "summary.png"]
+    assert result.stdout.split() == written and sorted(os.listdir(out)) == written
+
+
+RENDERING_OPS = {"ltcrender.render", "ltcrender.exact", "ltcrender.ltc", "ltcrender.runtime", "pyopencl"}
+
+
+def _imports(module) -> set[str]:
+    """Every module ``module``'s source imports, at any depth of its code, with names from packages."""
+    import ast
+
+    found = set()
+    for node in ast.walk(ast.parse(open(module.__file__).read())):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            found |= {node.module, *(f"{node.module}.{a.name}" for a in node.names)}
+    return found
+
+
+def test_only_relight_imports_the_rendering_ops():
+    from reconstruct import materialx, relight, tonemap
+
+    for module in (outputs, tonemap, materialx, sheet, summary):
+        assert not _imports(module) & RENDERING_OPS, module.__name__
+        assert "reconstruct.relight" not in _imports(module) and ".relight" not in str(_imports(module))
+    assert {"ltcrender.render", "ltcrender.exact"} <= _imports(relight)
+
+
+def test_write_files_with_the_renders_is_write_outputs(tmp_path, written, model, material):
+    from reconstruct.relight import render_pictures
+
+    out, _, crop = written
+    photo = torch.nn.functional.pad(crop[0], (10, 30, 5, 15))
+    outline = [(10, 5), (10 + SIZE, 5), (10 + SIZE, 5 + SIZE), (10, 5 + SIZE)]
+    renders = render_pictures(material, model)
+    paths = outputs.write_files(tmp_path / "o", material, crop, model, photo, outline, renders=renders,
+                                metadata={"svbrdf:source": "test"})
+    assert sorted(os.path.basename(p) for p in paths) == sorted(OUTPUT_FILES)
+    for name in ("summary.png", "rerender.png", "relit.png", "material.mtlx"):
+        assert (tmp_path / "o" / name).read_bytes() == (out / name).read_bytes(), name
+    # Without the renders: the same sheet, but the re-render's panel says so and the relit ones are gone.
+    outputs.write_files(tmp_path / "n", material, crop, model, photo, outline)
+    assert sorted(os.listdir(tmp_path / "n")) == sorted(set(OUTPUT_FILES) - {"rerender.png", "relit.png"})
+    full, bare = read_image(out / "summary.png"), read_image(tmp_path / "n" / "summary.png")
+    assert full.shape == bare.shape
+    top, step = summary.STYLE.caption_height, summary.PANEL + summary.STYLE.gap  # first row; panels across
+    photo_and_crop = np.s_[:top + summary.PANEL, :2 * step]
+    np.testing.assert_array_equal(full[photo_and_crop], bare[photo_and_crop])
+    rerender_panel = np.s_[top:top + summary.PANEL, 2 * step:2 * step + summary.PANEL]
+    assert np.abs(full[rerender_panel] - bare[rerender_panel]).max() > 0.2
+    relit_panels = np.s_[-summary.PANEL:, :3 * step]
+    assert np.abs(full[relit_panels] - bare[relit_panels]).max() > 0.2
