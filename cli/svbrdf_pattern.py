@@ -95,9 +95,9 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> int:
         from reconstruct import load_model
-        from reconstruct.outputs import OutputFolder
         from reconstruct.imageio import atomic_write, write_png
         from reconstruct.model import default_model_path
+        from reconstruct.outputs import OutputFolder
         from reconstruct.pattern_display import capture_plan, display_image, html_page
 
         png_path, html_path = Path(args.out + ".png"), Path(args.out + ".html")

@@ -68,6 +68,12 @@ def materialx_document(files: Mapping[str, str] | None = None, name: str = "svbr
         extra = "".join(f' {k}="{v}"' for k, v in attrs.items())
         return f'<input name="{n}" type="{t}"{extra} />'
 
+    def node(kind: str, node_name: str, t: str, *inputs: str) -> list[str]:
+        return [f'    <{kind} name="{node_name}" type="{t}">', *("      " + i for i in inputs), f"    </{kind}>"]
+
+    def texture(map_name: str, t: str, **attrs: str) -> list[str]:
+        return node("image", f"{map_name}_image", t, inp("file", "filename", value=f[map_name], **attrs))
+
     ng = f"NG_{name}"
     lines = [
         '<?xml version="1.0"?>',
@@ -78,57 +84,32 @@ def materialx_document(files: Mapping[str, str] | None = None, name: str = "svbr
         "       incidence, with m = max(F0), specular_IOR = (1 + sqrt m) / (1 - sqrt m), specular_color = F0 / m.",
         "       Normal map: tangent space, +y up (OpenGL). -->",
         f'  <nodegraph name="{ng}">',
-        '    <image name="diffuse_image" type="color3">',
-        "      " + inp("file", "filename", value=f["diffuse"], colorspace="srgb_texture"),
-        "    </image>",
-        '    <image name="specular_image" type="color3">',
-        "      " + inp("file", "filename", value=f["specular"], colorspace="srgb_texture"),
-        "    </image>",
+        *texture("diffuse", "color3", colorspace="srgb_texture"),
+        *texture("specular", "color3", colorspace="srgb_texture"),
         "    <!-- roughness and normal are data: no colorspace, read as stored -->",
-        '    <image name="roughness_image" type="float">',
-        "      " + inp("file", "filename", value=f["roughness"]),
-        "    </image>",
-        '    <image name="normal_image" type="vector3">',
-        "      " + inp("file", "filename", value=f["normal"]),
-        "    </image>",
-        '    <normalmap name="normal_map" type="vector3">',
-        "      " + inp("in", "vector3", nodename="normal_image"),
-        "      " + inp("scale", "float", value="1.0"),
-        "    </normalmap>",
+        *texture("roughness", "float"),
+        *texture("normal", "vector3"),
+        *node("normalmap", "normal_map", "vector3", inp("in", "vector3", nodename="normal_image"),
+              inp("scale", "float", value="1.0")),
     ]
     for i, c in enumerate("rgb"):
-        lines += [f'    <extract name="f0_{c}" type="float">',
-                  "      " + inp("in", "color3", nodename="specular_image"),
-                  "      " + inp("index", "integer", value=str(i)),
-                  "    </extract>"]
+        lines += node("extract", f"f0_{c}", "float", inp("in", "color3", nodename="specular_image"),
+                      inp("index", "integer", value=str(i)))
     lines += [
-        '    <max name="f0_max_rg" type="float">',
-        "      " + inp("in1", "float", nodename="f0_r"), "      " + inp("in2", "float", nodename="f0_g"),
-        "    </max>",
-        '    <max name="f0_max" type="float">',
-        "      " + inp("in1", "float", nodename="f0_max_rg"), "      " + inp("in2", "float", nodename="f0_b"),
-        "    </max>",
-        '    <clamp name="f0_m" type="float">',
-        "      " + inp("in", "float", nodename="f0_max"),
-        "      " + inp("low", "float", value=repr(F0_MIN)), "      " + inp("high", "float", value=repr(F0_MAX)),
-        "    </clamp>",
-        '    <sqrt name="f0_root" type="float">',
-        "      " + inp("in", "float", nodename="f0_m"),
-        "    </sqrt>",
-        '    <add name="ior_numerator" type="float">',
-        "      " + inp("in1", "float", value="1.0"), "      " + inp("in2", "float", nodename="f0_root"),
-        "    </add>",
-        '    <subtract name="ior_denominator" type="float">',
-        "      " + inp("in1", "float", value="1.0"), "      " + inp("in2", "float", nodename="f0_root"),
-        "    </subtract>",
-        '    <divide name="specular_ior" type="float">',
-        "      " + inp("in1", "float", nodename="ior_numerator"),
-        "      " + inp("in2", "float", nodename="ior_denominator"),
-        "    </divide>",
-        '    <divide name="specular_tint" type="color3">',
-        "      " + inp("in1", "color3", nodename="specular_image"),
-        "      " + inp("in2", "float", nodename="f0_m"),
-        "    </divide>",
+        *node("max", "f0_max_rg", "float", inp("in1", "float", nodename="f0_r"), inp("in2", "float", nodename="f0_g")),
+        *node("max", "f0_max", "float", inp("in1", "float", nodename="f0_max_rg"),
+              inp("in2", "float", nodename="f0_b")),
+        *node("clamp", "f0_m", "float", inp("in", "float", nodename="f0_max"), inp("low", "float", value=repr(F0_MIN)),
+              inp("high", "float", value=repr(F0_MAX))),
+        *node("sqrt", "f0_root", "float", inp("in", "float", nodename="f0_m")),
+        *node("add", "ior_numerator", "float", inp("in1", "float", value="1.0"),
+              inp("in2", "float", nodename="f0_root")),
+        *node("subtract", "ior_denominator", "float", inp("in1", "float", value="1.0"),
+              inp("in2", "float", nodename="f0_root")),
+        *node("divide", "specular_ior", "float", inp("in1", "float", nodename="ior_numerator"),
+              inp("in2", "float", nodename="ior_denominator")),
+        *node("divide", "specular_tint", "color3", inp("in1", "color3", nodename="specular_image"),
+              inp("in2", "float", nodename="f0_m")),
         '    <output name="base_color_out" type="color3" nodename="diffuse_image" />',
         '    <output name="specular_color_out" type="color3" nodename="specular_tint" />',
         '    <output name="specular_ior_out" type="float" nodename="specular_ior" />',

@@ -66,32 +66,34 @@ def labelled(panel: np.ndarray, text: str, style: Style) -> np.ndarray:
     return np.concatenate([caption(text, panel.shape[1], style), panel], axis=0)
 
 
-def _filler(height: int, width: int, style: Style) -> np.ndarray:
-    return np.full((height, width, 3), style.background, np.float32)
+def _join(parts: Sequence[np.ndarray], axis: int, style: Style, gap: int | None) -> np.ndarray:
+    """``parts`` joined along ``axis`` (1: side by side, 0: one below the other), ``gap`` (default the
+    style's) apart, each padded at its end of the other axis to the largest."""
+    gap = style.gap if gap is None else gap
+    other = 1 - axis
+    extent = max(p.shape[other] for p in parts)
+
+    def filler(along: int, across: int) -> np.ndarray:
+        shape = [0, 0, 3]
+        shape[axis], shape[other] = along, across
+        return np.full(shape, style.background, np.float32)
+
+    pieces = []
+    for k, p in enumerate(parts):
+        if k:
+            pieces.append(filler(gap, extent))
+        pieces.append(np.concatenate([p, filler(p.shape[axis], extent - p.shape[other])], axis=other))
+    return np.concatenate(pieces, axis=axis)
 
 
 def row(panels: Sequence[np.ndarray], style: Style, gap: int | None = None) -> np.ndarray:
-    """Panels side by side, top-aligned, ``gap`` (default the style's) apart, padded to the tallest."""
-    gap = style.gap if gap is None else gap
-    h = max(p.shape[0] for p in panels)
-    parts = []
-    for k, p in enumerate(panels):
-        if k:
-            parts.append(_filler(h, gap, style))
-        parts.append(np.concatenate([p, _filler(h - p.shape[0], p.shape[1], style)], axis=0))
-    return np.concatenate(parts, axis=1)
+    """Panels side by side, top-aligned, padded below to the tallest."""
+    return _join(panels, 1, style, gap)
 
 
 def column(rows: Sequence[np.ndarray], style: Style, gap: int | None = None) -> np.ndarray:
-    """Rows one below the other, left-aligned, ``gap`` (default the style's) apart, padded to the widest."""
-    gap = style.gap if gap is None else gap
-    w = max(r.shape[1] for r in rows)
-    parts = []
-    for k, r in enumerate(rows):
-        if k:
-            parts.append(_filler(gap, w, style))
-        parts.append(np.concatenate([r, _filler(r.shape[0], w - r.shape[1], style)], axis=1))
-    return np.concatenate(parts, axis=0)
+    """Rows one below the other, left-aligned, padded on the right to the widest."""
+    return _join(rows, 0, style, gap)
 
 
 # The notes panel's font scales, largest first: it shrinks until the wrapped notes fit.

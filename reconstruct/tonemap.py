@@ -15,7 +15,7 @@ __all__ = ["EXPOSURE_PERCENTILE", "as_chw", "shared_exposure", "tone_map"]
 EXPOSURE_PERCENTILE = 99.0
 
 
-def as_chw(image, name: str) -> np.ndarray:
+def as_chw(image: torch.Tensor | np.ndarray, name: str) -> np.ndarray:
     """A linear RGB image as float32 ``[3, H, W]`` from a ``[1, 3, H, W]``/``[3, H, W]`` tensor or an
     ``[H, W, C]`` numpy array (grey repeated, alpha dropped)."""
     if isinstance(image, torch.Tensor):
@@ -35,13 +35,13 @@ def as_chw(image, name: str) -> np.ndarray:
     return a
 
 
-def shared_exposure(image, percentile: float = EXPOSURE_PERCENTILE) -> float:
+def shared_exposure(image: torch.Tensor | np.ndarray, percentile: float = EXPOSURE_PERCENTILE) -> float:
     """The scale that maps ``image``'s ``percentile`` of the brightest channel to 1."""
     peak = float(np.percentile(np.max(as_chw(image, "image"), axis=0), percentile))
     return 1.0 / peak if peak > 1e-12 else 1.0
 
 
-def tone_map(image, exposure: float) -> np.ndarray:
+def tone_map(image: torch.Tensor | np.ndarray, exposure: float) -> np.ndarray:
     """Linear ``[3, H, W]`` (or ``[H, W, 3]``) -> display ``[H, W, 3]`` in [0, 1]: scale, clip, sRGB."""
     a = np.transpose(as_chw(image, "image"), (1, 2, 0)) * float(exposure)
     return linear_to_srgb(torch.from_numpy(np.ascontiguousarray(a))).numpy()

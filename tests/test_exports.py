@@ -313,19 +313,24 @@ def test_writing_a_material_and_its_summary_needs_no_opencl(tmp_path):
     assert result.stdout.split() == written and sorted(os.listdir(out)) == written
 
 
-RENDERING_OPS = {"ltcrender.render", "ltcrender.exact", "ltcrender.ltc", "ltcrender.runtime", "pyopencl"}
+RENDERING_OPS = {"ltcrender.render", "ltcrender.exact", "ltcrender.ltc", "ltcrender.runtime", "pyopencl",
+                 "ltcrender.render_exact", "ltcrender.render_point_light", "reconstruct.relight"}
 
 
 def _imports(module) -> set[str]:
-    """Every module ``module``'s source imports, at any depth of its code, with names from packages."""
+    """The modules (and ``module.name``s) that ``module``'s source imports anywhere, relative ones resolved."""
     import ast
 
     found = set()
     for node in ast.walk(ast.parse(open(module.__file__).read())):
         if isinstance(node, ast.Import):
             found |= {a.name for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            found |= {node.module, *(f"{node.module}.{a.name}" for a in node.names)}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # from .x import y, inside reconstruct
+                package = module.__name__.rsplit(".", node.level)[0]
+                base = f"{package}.{base}" if base else package
+            found |= {base, *(f"{base}.{a.name}" for a in node.names)}
     return found
 
 
@@ -333,8 +338,9 @@ def test_only_relight_imports_the_rendering_ops():
     from reconstruct import materialx, relight, tonemap
 
     for module in (outputs, tonemap, materialx, sheet, summary):
-        assert not _imports(module) & RENDERING_OPS, module.__name__
-        assert "reconstruct.relight" not in _imports(module) and ".relight" not in str(_imports(module))
+        imported = _imports(module)
+        assert not imported & RENDERING_OPS, module
+    assert "reconstruct.summary" in _imports(outputs)  # relative imports are seen
     assert {"ltcrender.render", "ltcrender.exact"} <= _imports(relight)
 
 
