@@ -40,13 +40,13 @@ from benchmarks_md import write_section
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ltcrender.errors import InputError  # noqa: E402
 from reconstruct import baselines, load_model, patterns, procedural  # noqa: E402
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf, linear_to_srgb  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
 from reconstruct.imageio import write_exr, write_png  # noqa: E402
 from reconstruct.metrics import map_rmse  # noqa: E402
 from reconstruct.training import load_config  # noqa: E402
+from svbrdf_base.errors import InputError  # noqa: E402
 
 PICKED_FILE = "picked_pattern.exr"
 LABELS = {"learned": "learned", "constant": "constant", "linear": "linear light", "step": "step edge",

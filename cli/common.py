@@ -13,7 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Generic, TypeVar
 
-from ltcrender.errors import DeviceError, InputError
+from svbrdf_base.errors import DeviceError, InputError
 
 EXIT_BAD_INPUT = 2
 

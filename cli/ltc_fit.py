@@ -53,8 +53,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> int:
         from ltcrender import fitting, report
-        from ltcrender.errors import InputError
         from ltcrender.tables import LTCTable
+        from svbrdf_base.errors import InputError
 
         if args.out.suffix.lower() not in (".exr", ".npz"):
             raise InputError(f"{args.out}: table files must end in .exr or .npz")

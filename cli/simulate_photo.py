@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
                                    seed=args.noise_seed, sample_supersample=args.supersample,
                                    progress=lambda message: print(f"{message} ...", file=sys.stderr, flush=True))
         except ValueError as exc:  # a camera that sees the horizon, a canvas too large
-            from ltcrender.errors import InputError
+            from svbrdf_base.errors import InputError
 
             raise InputError(str(exc)) from None
         held_out = "held-out test material" if procedural.is_test_seed(args.seed) else "training-range material"

@@ -56,8 +56,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
 
     def body() -> int:
-        from ltcrender.fileio import check_output_folder
         from reconstruct import evaluation, load_model
+        from svbrdf_base.fileio import check_output_folder
 
         # Fail before any long work, but create the folder only when the results are written.
         out = check_output_folder(args.out)

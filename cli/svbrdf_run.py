@@ -65,10 +65,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
 
     def body() -> int:
-        from ltcrender.errors import InputError
-        from ltcrender.fileio import check_output_folder
         from reconstruct import load_model
         from reconstruct.pipeline import RunOptions, run_photo
+        from svbrdf_base.errors import InputError
+        from svbrdf_base.fileio import check_output_folder
 
         if args.white_balance == "frame" and not args.markers:
             raise InputError("--white-balance frame needs --markers (the frame's paper is found through them)")

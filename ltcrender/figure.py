@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .fileio import atomic_write
+from svbrdf_base.fileio import atomic_write
 
 BENCH_PATTERNS = ("constant", "smooth", "step", "noise")
 BENCH_PATTERN_SIZE = 256
@@ -279,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--diffuse-gradient", action="store_true", help="keep the diffuse term's gradient "
                         "(the paper truncates it)")
     args = parser.parse_args(argv)
-    from .errors import DeviceError
+    from svbrdf_base.errors import DeviceError
 
     try:
         make_figure(args.seed, args.pattern, args.size, Path(args.out), args.pixel, args.pattern_size,

@@ -6,8 +6,9 @@ import os
 
 import numpy as np
 
+from svbrdf_base.fileio import atomic_write
+
 from . import validation
-from .fileio import atomic_write
 from .tables import LTCTable
 
 # Cells drawn as lobes: (roughness, view angle in degrees).

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import DeviceError
+from svbrdf_base.errors import DeviceError
 
 DEVICE_ENV = "LTCRENDER_DEVICE"
 INSTALL_HINT = (

@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .fileio import atomic_write
+from svbrdf_base.errors import InputError
+from svbrdf_base.fileio import atomic_write
 
 FORMAT = "ltc-table/1"
 BRDF = "cook-torrance-ggx-schlick"

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 import torch
 
-from ltcrender.errors import InputError
+from svbrdf_base.errors import InputError
 
 from .encoding import ROUGHNESS, SVBRDF_CHANNELS, decode_svbrdf, encode_svbrdf, linear_to_srgb, srgb_to_linear
 
@@ -53,7 +53,7 @@ def load_strip(path: str | os.PathLike) -> tuple[torch.Tensor, torch.Tensor]:
 
     Returns ``(photo, svbrdf)``: the photo ``[3, S, S]`` decoded from sRGB to linear, and the
     decoded SVBRDF ``[10, S, S]`` (unit normals, linear albedos, roughness the mean of the grey
-    tile's channels), both float32. Raises :class:`ltcrender.errors.InputError` for an
+    tile's channels), both float32. Raises :class:`svbrdf_base.errors.InputError` for an
     unreadable file or one whose width is not five times its height.
     """
     path = Path(path)
@@ -106,7 +106,7 @@ class DeschaintreDataset(torch.utils.data.Dataset):
     Tiles larger than ``crop`` are cropped to ``crop x crop``: at a random position when
     ``train`` (deterministic in ``seed`` and the index), centred otherwise; tiles of exactly
     ``crop`` (the 256 test strips) are returned whole. A tile smaller than ``crop`` raises
-    :class:`ltcrender.errors.InputError`.
+    :class:`svbrdf_base.errors.InputError`.
     """
 
     def __init__(self, folder: str | os.PathLike, crop: int = 256, train: bool = True, seed: int = 0) -> None:

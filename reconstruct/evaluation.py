@@ -36,9 +36,9 @@ import cv2
 import numpy as np
 import torch
 
-from ltcrender.errors import InputError
-from ltcrender.fileio import output_folder
 from ltcrender.geometry import CaptureSetup
+from svbrdf_base.errors import InputError
+from svbrdf_base.fileio import output_folder
 
 from . import patterns, procedural, sheet
 from .encoding import MAP_SLICES, NORMAL, SVBRDF_CHANNELS, encode_svbrdf, linear_to_srgb

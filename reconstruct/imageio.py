@@ -5,7 +5,7 @@
   image files store them; transpose for the ``[C, H, W]`` layout of
   CONVENTIONS section 2). Integer formats are scaled to ``[0, 1]``; EXIF
   orientation is applied. Any problem with the file raises
-  :class:`ltcrender.errors.InputError` with one line naming the file.
+  :class:`svbrdf_base.errors.InputError` with one line naming the file.
 * :func:`write_png`, :func:`write_exr` write atomically through
   :func:`atomic_write` (CONVENTIONS section 6): the data goes to a temporary
   file in the target's folder, which is renamed over the target only once it
@@ -33,8 +33,8 @@ import OpenEXR
 import OpenImageIO as oiio
 import torch
 
-from ltcrender.errors import InputError
-from ltcrender.fileio import atomic_write
+from svbrdf_base.errors import InputError
+from svbrdf_base.fileio import atomic_write
 
 from .encoding import srgb_to_linear
 

@@ -43,7 +43,7 @@ import cv2
 import numpy as np
 import torch
 
-from ltcrender.errors import InputError
+from svbrdf_base.errors import InputError
 
 from .encoding import NORMAL
 from .network import position_grid

@@ -31,7 +31,7 @@ import cv2
 import numpy as np
 import OpenImageIO as oiio
 
-from ltcrender.errors import InputError
+from svbrdf_base.errors import InputError
 
 from .encoding import linear_to_srgb
 from .imageio import atomic_write, write_pixels

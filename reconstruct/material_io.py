@@ -42,7 +42,7 @@ from collections.abc import Mapping
 import numpy as np
 import torch
 
-from ltcrender.errors import InputError
+from svbrdf_base.errors import InputError
 
 from .encoding import DIFFUSE, NORMAL, ROUGHNESS, SPECULAR, SVBRDF_CHANNELS, decode_svbrdf, encode_svbrdf
 from .imageio import read_exr, read_image, write_exr, write_png

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import torch
 
-from ltcrender.errors import InputError
 from ltcrender.geometry import CaptureSetup
+from svbrdf_base.errors import InputError
 
 from .imageio import atomic_write
 from .network import SVBRDFNet

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ltcrender.errors import InputError
+from svbrdf_base.errors import InputError
 
 from . import summary
 from .imageio import atomic_write, write_png

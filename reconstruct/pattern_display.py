@@ -39,8 +39,8 @@ import cv2
 import numpy as np
 import torch
 
-from ltcrender.errors import InputError
 from ltcrender.geometry import CaptureSetup
+from svbrdf_base.errors import InputError
 
 from .encoding import linear_to_srgb
 

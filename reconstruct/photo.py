@@ -42,8 +42,8 @@ import numpy as np
 import torch
 
 from ltcrender.camera import PinholeCamera, fov_from_35mm_equivalent, fov_from_focal_length
-from ltcrender.errors import InputError
 from ltcrender.geometry import CaptureSetup
+from svbrdf_base.errors import InputError
 
 from .imageio import read_camera_metadata, read_image
 

@@ -20,8 +20,8 @@ import numpy as np
 import torch
 
 from ltcrender.camera import PinholeCamera
-from ltcrender.errors import InputError
 from ltcrender.geometry import CaptureSetup
+from svbrdf_base.errors import InputError
 
 from . import photo as photo_mod
 from .model import ReconstructionModel

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import torch
 
-from ltcrender.errors import InputError
+from svbrdf_base.errors import InputError
 
 from . import sheet
 from .encoding import encode_svbrdf, linear_to_srgb

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ltcrender.errors import InputError
+from svbrdf_base.errors import InputError
 
 from .encoding import linear_to_srgb
 

@@ -35,9 +35,9 @@ import tomllib
 import torch
 import torch.distributed as dist
 
-from ltcrender.errors import InputError
-from ltcrender.fileio import output_folder
 from ltcrender.geometry import CaptureSetup
+from svbrdf_base.errors import InputError
+from svbrdf_base.fileio import output_folder
 
 from . import losses, patterns, procedural
 from .metrics import map_rmse

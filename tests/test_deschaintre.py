@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from ltcrender.errors import InputError
 from reconstruct.deschaintre import DeschaintreDataset, load_strip, write_strip
 from reconstruct.encoding import decode_svbrdf, encode_svbrdf, linear_to_srgb, srgb_to_linear
 from reconstruct.procedural import generate
+from svbrdf_base.errors import InputError
 
 
 def _material(seed: int, size: int) -> tuple[torch.Tensor, torch.Tensor]:

@@ -15,7 +15,6 @@ import torch
 
 import ltcrender
 from ltcrender import CaptureSetup
-from ltcrender.errors import InputError
 from ltcrender.exact import render_point_light
 from reconstruct import exports, outputs, sheet, summary
 from reconstruct.exports import (
@@ -33,6 +32,7 @@ from reconstruct.material_io import load_material
 from reconstruct.model import ReconstructionModel
 from reconstruct.network import SVBRDFNet
 from reconstruct.procedural import generate
+from svbrdf_base.errors import InputError
 
 SIZE = 24
 

@@ -10,10 +10,10 @@ import OpenImageIO as oiio
 import pytest
 import torch
 
-from ltcrender.errors import InputError
 from reconstruct import imageio
 from reconstruct.encoding import linear_to_srgb, srgb_to_linear
 from reconstruct.imageio import atomic_write, read_exr, read_image, write_exr, write_png
+from svbrdf_base.errors import InputError
 
 
 def _rng(seed: int = 0) -> np.random.Generator:

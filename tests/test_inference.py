@@ -9,7 +9,6 @@ import pytest
 import torch
 
 from ltcrender import CaptureSetup
-from ltcrender.errors import InputError
 from reconstruct.encoding import DIFFUSE, NORMAL, ROUGHNESS, SPECULAR
 from reconstruct.inference import (
     blend_weights,
@@ -20,6 +19,7 @@ from reconstruct.inference import (
 )
 from reconstruct.model import ReconstructionModel
 from reconstruct.network import SVBRDFNet, position_grid
+from svbrdf_base.errors import InputError
 
 SMALL = {"width": 8, "enc_blocks": [1, 1], "middle_blocks": 1, "dec_blocks": [1, 1]}
 

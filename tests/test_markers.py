@@ -10,7 +10,6 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from ltcrender.errors import InputError
 from reconstruct.imageio import read_image
 from reconstruct.markers import (
     FrameLayout,
@@ -23,6 +22,7 @@ from reconstruct.markers import (
     largest_sample_mm,
     write_frame,
 )
+from svbrdf_base.errors import InputError
 
 CORNERS = np.array([[-0.5, 0.5], [0.5, 0.5], [0.5, -0.5], [-0.5, -0.5]])
 

@@ -9,9 +9,9 @@ import OpenImageIO as oiio
 import pytest
 import torch
 
-from ltcrender.errors import InputError
 from reconstruct.imageio import read_exr, read_image, write_exr, write_png
 from reconstruct.material_io import EXR_CHANNELS, LAYOUT_ATTRIBUTE, load_material, save_material
+from svbrdf_base.errors import InputError
 
 H, W = 12, 20  # not square: catches transposed maps
 

@@ -10,10 +10,10 @@ import torch
 
 from cli.svbrdf_pattern import main as pattern_main
 from ltcrender import CaptureSetup
-from ltcrender.errors import InputError
 from reconstruct import model as model_mod
 from reconstruct.model import MODEL_FORMAT, ReconstructionModel, load_model, safe_save
 from reconstruct.network import SVBRDFNet
+from svbrdf_base.errors import InputError
 
 TINY = {"width": 4, "enc_blocks": [1], "middle_blocks": 1, "dec_blocks": [1]}
 

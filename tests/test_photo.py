@@ -10,8 +10,8 @@ from image_files import write_image
 
 from ltcrender import CaptureSetup
 from ltcrender.camera import PinholeCamera, sample_in_image
-from ltcrender.errors import InputError
 from reconstruct import photo
+from svbrdf_base.errors import InputError
 
 
 def test_crop_homography_maps_the_square_to_the_box_in_map_orientation():

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from ltcrender import tables
-from ltcrender.errors import InputError
 from ltcrender.tables import CHANNELS, LTCTable
+from svbrdf_base.errors import InputError
 
 
 def random_table(n=5, seed=0, masking="height-correlated", metadata=None) -> LTCTable:

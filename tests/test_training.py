@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from ltcrender.errors import InputError
 from reconstruct import load_model, training
+from svbrdf_base.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY_NET = {"width": 4, "enc_blocks": [1], "middle_blocks": 1, "dec_blocks": [1]}
