@@ -36,8 +36,8 @@ from benchmarks_md import write_section
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ltcrender.camera import PinholeCamera  # noqa: E402
 from reconstruct import load_model, procedural  # noqa: E402
+from reconstruct.camera import PinholeCamera  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images, resample_maps  # noqa: E402
 from reconstruct.imageio import write_exr  # noqa: E402
 from reconstruct.markers import FrameLayout  # noqa: E402

@@ -77,8 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         import numpy as np
 
-        from ltcrender.camera import PinholeCamera
         from reconstruct import load_model, procedural
+        from reconstruct.camera import PinholeCamera
         from reconstruct.imageio import write_exr
         from reconstruct.markers import FrameLayout
         from reconstruct.material_io import save_material

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import CaptureSetup
+from ltcrender.geometry import CaptureSetup
 
 # 35 mm film's diagonal: the reference of EXIF's FocalLengthIn35mmFilm (CIPA DC-008).
 FILM_35MM_DIAGONAL_MM = math.hypot(36.0, 24.0)

@@ -10,7 +10,7 @@ is not mirrored sees each marker's OpenCV corner order (top-left, top-right, bot
 bottom-left) at ``(-x, +y), (+x, +y), (+x, -y), (-x, -y)`` of the marker.
 
 :func:`detect_frame` returns the homography ``H`` with ``(u, v, 1) ~ H (x, y, 1)`` from normalised
-sample coordinates to photo pixels (``ltcrender.camera``'s pixel convention: pixel
+sample coordinates to photo pixels (``reconstruct.camera``'s pixel convention: pixel
 ``(row i, col j)`` spans ``[j, j + 1] x [i, i + 1]``), the same direction as
 ``reconstruct.photo``'s homographies, so ``photo.rectify(linear, H, size)`` crops the sample.
 

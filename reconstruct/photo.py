@@ -5,7 +5,7 @@ orientation applied); integer formats are taken as sRGB and decoded to linear, f
 linear already. The sample is then found in one of three ways, each giving the homography ``H``
 with ``(u, v, 1) ~ H (x, y, 1)`` from *normalised sample coordinates* ``(x, y)`` (the sample
 square is ``[-1/2, 1/2]^2``, ``x`` along world ``+x``, ``y`` along world ``+y``) to photo pixels
-(``ltcrender.camera``'s convention: pixel ``(row i, col j)`` spans ``[j, j+1] x [i, i+1]``):
+(``reconstruct.camera``'s convention: pixel ``(row i, col j)`` spans ``[j, j+1] x [i, i+1]``):
 
 * :func:`homography_from_fov`: the camera stands where the capture geometry puts it, looks
   straight down, and has the given horizontal field of view; the sample is the mirror-configuration
@@ -41,10 +41,10 @@ import cv2
 import numpy as np
 import torch
 
-from ltcrender.camera import PinholeCamera, fov_from_35mm_equivalent, fov_from_focal_length
 from ltcrender.geometry import CaptureSetup
 from svbrdf_base.errors import InputError
 
+from .camera import PinholeCamera, fov_from_35mm_equivalent, fov_from_focal_length
 from .imageio import read_camera_metadata, read_image
 
 # Texels per side of the pattern that lights a white-balance reference (lit_neutral_colour).

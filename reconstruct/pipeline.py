@@ -19,11 +19,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from ltcrender.camera import PinholeCamera
 from ltcrender.geometry import CaptureSetup
 from svbrdf_base.errors import InputError
 
 from . import photo as photo_mod
+from .camera import PinholeCamera
 from .model import ReconstructionModel
 
 # The camera found from the marker frame may stand this far (fraction of the screen's distance h)

@@ -49,10 +49,10 @@ import numpy as np
 import OpenImageIO as oiio
 import torch
 
-from ltcrender.camera import PinholeCamera, focal_35mm_equivalent
 from ltcrender.exact import render_exact
 from ltcrender.geometry import CaptureSetup
 
+from .camera import PinholeCamera, focal_35mm_equivalent
 from .encoding import linear_to_srgb
 from .imageio import write_pixels
 from .markers import FrameLayout, frame_albedo
@@ -324,7 +324,7 @@ def write_photo(path: str | os.PathLike, linear: np.ndarray, fov_x: float, quali
     """Write a linear photo ``[H, W, 3]`` as an 8-bit sRGB JPEG with EXIF, atomically.
 
     Values are clipped to [0, 1] and sRGB-encoded. EXIF: ``FocalLengthIn35mmFilm`` (an integer, as
-    EXIF stores it, from :func:`ltcrender.camera.focal_35mm_equivalent`), and, to give the exact
+    EXIF stores it, from :func:`reconstruct.camera.focal_35mm_equivalent`), and, to give the exact
     field of view back, ``FocalLength`` with ``FocalPlaneX/YResolution`` of a sensor as wide as the
     35 mm equivalent's (crop factor 1); ``Make``/``Model``/``Software`` say the photo is simulated;
     ``description`` goes to ``ImageDescription``.

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ltcrender import CaptureSetup
-from ltcrender.camera import (
+from reconstruct.camera import (
     PinholeCamera,
     focal_35mm_equivalent,
     fov_from_35mm_equivalent,

@@ -9,8 +9,8 @@ import torch
 from image_files import write_image
 
 from ltcrender import CaptureSetup
-from ltcrender.camera import PinholeCamera, sample_in_image
 from reconstruct import photo
+from reconstruct.camera import PinholeCamera, sample_in_image
 from svbrdf_base.errors import InputError
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ltcrender import CaptureSetup
-from ltcrender.camera import PinholeCamera
+from reconstruct.camera import PinholeCamera
 from reconstruct.pipeline import RunOptions, camera_from_homography, capture_setup
 
 

@@ -13,9 +13,9 @@ import pytest
 import torch
 
 from ltcrender import CaptureSetup
-from ltcrender.camera import PinholeCamera, fov_from_35mm_equivalent, fov_from_focal_length, sample_in_image
 from ltcrender.exact import render_exact
 from reconstruct import photo as photo_mod
+from reconstruct.camera import PinholeCamera, fov_from_35mm_equivalent, fov_from_focal_length, sample_in_image
 from reconstruct.imageio import read_image
 from reconstruct.markers import FrameLayout, detect_frame
 from reconstruct.scene import SensorNoise, _area_downsample, simulate_photo, table_material, write_photo
