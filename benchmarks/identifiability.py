@@ -13,8 +13,10 @@ Patterns: the shipped model's learned pattern; a constant white screen; and an R
 so a glossy pixel's colour says where its reflection lands).
 
 Per pattern:
-- each map alone, the other three known (Levenberg-Marquardt per pixel from the flat/mean start;
-  normals also from a height field, by Adam): what the image holds about that map;
+- each map alone, the other three known (Levenberg-Marquardt per pixel from the flat/mean start, for
+  normals and roughness from the best value of a per-pixel grid search, since a local fit of either
+  gets stuck in local minima; normals also from a height field, by Adam from flat): what the image
+  holds about that map;
 - all maps together, normals per pixel (LM from the start) or from a height field (Adam, then LM on
   the rest);
 - under the shipped pattern, all maps from the network's prediction with a Gaussian prior towards it
@@ -56,6 +58,7 @@ PATTERN_TEXELS = 64  # the constant and ramp screens (smooth: more texels change
 PATTERNS = ("shipped", "constant", "ramp")
 RECOVERED = 0.5  # a fit "recovers" a map when its RMSE is at most this fraction of the start's
 SETS = ("held-out", "outside")
+SEARCHED = ("normal", "roughness")  # alone, these start from a per-pixel grid search (local minima otherwise)
 START = "start (flat normal, mean maps)"
 PRIOR_FIT = "all maps, network start and prior"
 
@@ -158,7 +161,8 @@ class Study:
             start = self.truth.clone()
             start[:, MAP_SLICES[m]] = self.start[:, MAP_SLICES[m]]
             t = time.perf_counter()
-            fit = identifiability.fit_maps(image, start, oracle, [m], steps=0, refine=args.lm)
+            searched = identifiability.search_start(image, start, oracle, m) if m in SEARCHED else start
+            fit = identifiability.fit_maps(image, searched, oracle, [m], steps=0, refine=args.lm)
             self.record(name, f"{m} alone", fit.maps, oracle, image, (m,), time.perf_counter() - t)
             if m == "normal":
                 t = time.perf_counter()
@@ -241,8 +245,9 @@ def tables(study: Study, elapsed: float) -> tuple[str, str]:
     sets = [s for s in SETS if s in fits[pats[0]][START]["scores"]]
     out = header(study, elapsed)
     out += ["### Each map alone (the other three known)", "",
-            "Map RMSE of the start (flat normal, mean maps) and of the fit (per-pixel LM; the normal also from a "
-            "height field, Adam), the Cramer-Rao bound at the truth (RMS over pixels) and the share of pixels it "
+            "Map RMSE of the start (flat normal, mean maps) and of the fit (per-pixel LM, for the normal and the "
+            "roughness after a per-pixel grid search, `identifiability.search_start`; the normal also from a height "
+            "field, Adam from flat), the Cramer-Rao bound at the truth (RMS over pixels) and the share of pixels it "
             "determines, the fit's pixel outcomes, and the image error it reached (median relative RMSE).", "",
             "| pattern | map | start | fit | bound | determined | pixels r/a/s | image error |",
             "|---|---|---|---|---|---|---|---|"]
@@ -362,7 +367,7 @@ def main() -> None:
     p.add_argument("--outside", type=int, default=None, help="only the first N outside materials (default all)")
     p.add_argument("--lm", type=int, default=12, help="Levenberg-Marquardt steps of the one-map fits")
     p.add_argument("--lm-all", type=int, default=25, help="Levenberg-Marquardt steps of the all-maps fits")
-    p.add_argument("--adam", type=int, default=150, help="Adam steps of the height-field fits")
+    p.add_argument("--adam", type=int, default=120, help="Adam steps of the height-field fits")
     p.add_argument("--no-network", action="store_true",
                    help="skip the network's prediction (it needs 128 x 128 exact renders)")
     p.add_argument("--patterns", nargs="+", default=list(PATTERNS), choices=PATTERNS)

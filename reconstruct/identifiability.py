@@ -55,6 +55,8 @@ ENCODED_EPS = 1e-3  # starts are kept this far inside (0, 1) so that their logit
 HEIGHT_LEVELS = 4  # resolutions of the height parametrisation: full, 1/2, 1/4, 1/8
 HEIGHT_LR_SCALE = 0.4  # the height's Adam rate against the logits' (tried 1 and 0.4 on 6 materials)
 FIT_STEPS = 150
+ROUGHNESS_CANDIDATES = 20  # levels of the roughness search (search_start)
+SLOPE_CANDIDATES = 11  # slopes per axis of the normal search
 RECOVERED_PIXEL = 0.05  # a fitted pixel is "recovered" below this encoded RMS error ...
 MATCH_SLACK = 0.02  # ... and "explains the image" within 2 % (twice the noise) of the truth's residual
 FIT_LR = 0.05
@@ -323,6 +325,42 @@ def fit_maps(image: torch.Tensor, start: torch.Tensor, oracle: Oracle, free: Seq
     return FitResult(maps.detach(), err, losses)
 
 
+def candidate_values(name: str) -> torch.Tensor:
+    """``[K, C]`` per-pixel-constant values of one map for :func:`search_start`: roughness on
+    :data:`ROUGHNESS_CANDIDATES` levels from 0.05 to 1; normals from a
+    :data:`SLOPE_CANDIDATES` x :data:`SLOPE_CANDIDATES` grid of slopes in [-1, 1] (up to 45 degrees
+    along each axis)."""
+    if name == "roughness":
+        return torch.linspace(0.05, 1.0, ROUGHNESS_CANDIDATES)[:, None]
+    if name == "normal":
+        t = torch.linspace(-1.0, 1.0, SLOPE_CANDIDATES)
+        sx, sy = torch.meshgrid(t, t, indexing="ij")
+        return normals_from_slopes(sx.reshape(1, -1, 1), sy.reshape(1, -1, 1))[0, :, :, 0].T.contiguous()
+    raise ValueError(f"no candidate grid for {name!r} (only the one- and two-parameter maps: roughness, normal)")
+
+
+def search_start(image: torch.Tensor, start: torch.Tensor, oracle: Oracle, name: str,
+                 candidates: torch.Tensor | None = None) -> torch.Tensor:
+    """``start [B, 10, H, W]`` with map ``name`` replaced, pixel by pixel, by whichever of its start
+    value and the ``candidates [K, C]`` (:func:`candidate_values` by default) explains that pixel of
+    ``image`` best, the other maps as in ``start``: an exhaustive search over a grid, which a local
+    fit started from it cannot get stuck short of (for the one- and two-parameter maps)."""
+    sl = MAP_SLICES[name]
+    candidates = candidate_values(name) if candidates is None else candidates
+    sigma = noise_sigma(image)
+    best = start.detach().clone()
+    with torch.no_grad():
+        best_cost = ((oracle.render(best) - image) / sigma).pow(2).sum(1)
+        for value in candidates:
+            trial = best.clone()
+            trial[:, sl] = value.to(trial.dtype)[None, :, None, None]
+            cost = ((oracle.render(trial) - image) / sigma).pow(2).sum(1)
+            better = cost < best_cost
+            best[:, sl] = torch.where(better[:, None], trial[:, sl], best[:, sl])
+            best_cost = torch.minimum(cost, best_cost)
+    return best
+
+
 def pixel_outcomes(fit: torch.Tensor, truth: torch.Tensor, image: torch.Tensor, oracle: Oracle,
                    free: Sequence[str], tolerance: float = RECOVERED_PIXEL,
                    slack: float = MATCH_SLACK) -> dict[str, torch.Tensor]:
@@ -427,7 +465,8 @@ def ramp_pattern(size: int) -> torch.Tensor:
     return torch.stack([red, green, torch.full((size, size), 0.5)]).contiguous()
 
 
-__all__ = ["Oracle", "MapParameters", "FitResult", "fit_maps", "local_jacobian", "cramer_rao", "whitened",
-           "height_slopes", "height_normals", "integrate_slopes", "normals_from_slopes", "slopes_from_normals",
-           "perturbed_maps", "pixel_outcomes", "noise_sigma", "relative_image_error", "ramp_pattern", "map_subsets",
-           "parameter_count", "encoded_parts", "MAPS", "PARAMETER_SLICES"]
+__all__ = ["Oracle", "MapParameters", "FitResult", "fit_maps", "search_start", "candidate_values",
+           "local_jacobian", "cramer_rao", "whitened", "pixel_outcomes", "height_slopes", "height_normals",
+           "integrate_slopes", "normals_from_slopes", "slopes_from_normals", "perturbed_maps", "noise_sigma",
+           "relative_image_error", "ramp_pattern", "map_subsets", "parameter_count", "encoded_parts", "MAPS",
+           "PARAMETER_SLICES"]

@@ -180,3 +180,20 @@ def test_pixel_outcomes_tell_ambiguity_from_a_local_minimum():
     assert int(out["recovered"].sum()) == 14
     total = out["recovered"].int() + out["ambiguous"].int() + out["stuck"].int()
     assert torch.equal(total, torch.ones_like(total))
+
+
+def test_search_start_finds_the_grid_value_that_explains_each_pixel():
+    truth = random_maps(1, 4, seed=10)
+    grid = idf.candidate_values("roughness")
+    g = torch.Generator().manual_seed(11)
+    truth[:, 6] = grid[torch.randint(0, len(grid), (1, 4, 4), generator=g), 0]
+    image = CONSTANT.render(truth)
+    start = truth.clone()
+    start[:, 6] = 0.5
+    found = idf.search_start(image, start, CONSTANT, "roughness")
+    assert torch.equal(found[:, 6], truth[:, 6])
+    assert torch.equal(found[:, :6], truth[:, :6]) and torch.equal(found[:, 7:], truth[:, 7:])
+    normals = idf.candidate_values("normal")
+    assert normals.shape == (idf.SLOPE_CANDIDATES ** 2, 3)
+    assert torch.allclose(normals.norm(dim=1), torch.ones(len(normals)))
+    assert float(normals[:, 2].min()) == pytest.approx(1 / np.sqrt(3), rel=1e-5)  # slopes (+-1, +-1)
