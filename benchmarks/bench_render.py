@@ -3,7 +3,7 @@
 
 (a) Accuracy: the LTC render against the brute-force exact render (``method="exact"``, automatic
 supersampling chosen per material) of ``procedural.test_seeds(20)`` at 128 x 128, default
-geometry, under the four 256 x 256 patterns of ``ltcrender.figure.bench_pattern`` (constant,
+geometry, under the four 256 x 256 patterns of ``reconstruct.patterns.bench_pattern`` (constant,
 smooth RGB, step edge, blocky RGB noise), for the fetches ("peak", the default: Eq. 4-5 with p5
 at the exact peak of Eq. 4's weight; "paper": Eq. 4-5 with p5 on the average direction, as
 printed; "original": TPR-LTC of Heitz et al. 2016). Per
@@ -145,8 +145,8 @@ def exact_set(maps: torch.Tensor, pattern: torch.Tensor, cache: Path, label: str
 def accuracy(args, report) -> dict:
     import ltcrender
     from ltcrender import ltc
-    from ltcrender.figure import BENCH_PATTERNS, bench_pattern
     from reconstruct import procedural
+    from reconstruct.patterns import BENCH_PATTERNS, bench_pattern
 
     seeds = procedural.test_seeds(args.materials)
     maps = procedural.generate_batch(seeds, args.size)
@@ -169,7 +169,7 @@ def accuracy(args, report) -> dict:
     report(f"### Accuracy: LTC vs exact, relative RMSE (RMSE / mean of exact) over {len(seeds)} materials")
     report("")
     report(f"`procedural.test_seeds({len(seeds)})` at {args.size} x {args.size}, default `CaptureSetup()`, "
-           f"{args.pattern_size} x {args.pattern_size} patterns of `ltcrender.figure.bench_pattern` "
+           f"{args.pattern_size} x {args.pattern_size} patterns of `reconstruct.patterns.bench_pattern` "
            f"(constant; smooth RGB sinusoids; step edge, right half lit; blocky RGB noise, "
            f"16 x 16 blocks). Exact: `method=\"exact\"`, automatic supersampling per material "
            f"(SS = {', '.join(str(m['supersample']) for m in metas)}). Constants: DELTA_A={ltc.DELTA_A}, "

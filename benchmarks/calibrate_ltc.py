@@ -100,8 +100,8 @@ def grid_table(report, rows, cols, values: np.ndarray, row_name: str, col_name: 
 
 def main(argv: list[str] | None = None) -> int:
     from ltcrender import ltc
-    from ltcrender.figure import bench_pattern
     from reconstruct import procedural
+    from reconstruct.patterns import bench_pattern
 
     argv = sys.argv[1:] if argv is None else argv
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
@@ -136,8 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         report(line)
     report(f"- materials: `procedural.train_seed({args.first_seed} .. {args.first_seed + args.materials - 1})` at "
            f"{args.size} x {args.size} (training range, disjoint from the benchmark's test seeds), default "
-           f"`CaptureSetup()`, {args.pattern_size} x {args.pattern_size} patterns of `ltcrender.figure.bench_pattern`; "
-           f"error = mean over materials of RMSE / mean(exact)")
+           f"`CaptureSetup()`, {args.pattern_size} x {args.pattern_size} patterns of "
+           f"`reconstruct.patterns.bench_pattern`; error = mean over materials of RMSE / mean(exact)")
     report("- current defaults: " + ", ".join(f"{k.upper()}={v:g}" for k, v in defaults.items()))
     report("")
 

@@ -78,6 +78,48 @@ def fixed_pattern(name: str, size: int) -> torch.Tensor:
     raise ValueError(f"pattern: expected one of {', '.join(FIXED_PATTERNS)}, 'learned' or 'picked:PATH', got {name!r}")
 
 
+# The renderer's benchmark patterns: one registry for benchmarks/bench_render.py,
+# benchmarks/calibrate_ltc.py and the renderer's picture (reconstruct.render_figure).
+BENCH_PATTERNS = ("constant", "smooth", "step", "noise")
+BENCH_PATTERN_SIZE = 256
+NOISE_BLOCKS = 16  # blocks per side of the blocky RGB noise
+NOISE_SEED = 0
+
+
+def bench_pattern(name: str, size: int = BENCH_PATTERN_SIZE) -> torch.Tensor:
+    """``[3, size, size]`` float32 in [0, 1], row 0 the screen's +y edge, column 0 its -x edge.
+
+    - ``constant``: 1 everywhere (a uniformly lit screen), ``fixed_pattern("constant")``.
+    - ``smooth``: one smooth period per channel, in [0.1, 0.9]:
+      ``R = 0.5 + 0.4 sin(2 pi (x + 0.1))``, ``G = 0.5 + 0.4 sin(2 pi (y + 0.3))``,
+      ``B = 0.5 + 0.4 cos(2 pi (x - y) / sqrt 2)``, with ``x`` the column and ``y`` the row
+      (texel centres, in [0, 1]).
+    - ``step``: a step edge, the left half (``x < 0.5``) dark (0), the right half lit (1), in
+      all channels: ``fixed_pattern("step")``.
+    - ``noise``: blocky RGB noise, ``16 x 16`` blocks each with an independent uniform [0, 1]
+      value per channel (``numpy.random.default_rng(0)``), nearest-neighbour upsampled.
+    """
+    size = int(size)
+    if size < NOISE_BLOCKS or size % NOISE_BLOCKS:
+        raise ValueError(f"pattern size: expected a positive multiple of {NOISE_BLOCKS}, got {size}")
+    if name in ("constant", "step"):
+        return fixed_pattern(name, size).contiguous()
+    if name == "smooth":
+        c = (torch.arange(size, dtype=torch.float64) + 0.5) / size
+        y, x = torch.meshgrid(c, c, indexing="ij")
+        two_pi = 2 * np.pi
+        p = torch.stack([0.5 + 0.4 * torch.sin(two_pi * (x + 0.1)),
+                         0.5 + 0.4 * torch.sin(two_pi * (y + 0.3)),
+                         0.5 + 0.4 * torch.cos(two_pi * (x - y) / np.sqrt(2.0))])
+    elif name == "noise":
+        blocks = np.random.default_rng(NOISE_SEED).random((3, NOISE_BLOCKS, NOISE_BLOCKS))
+        rep = size // NOISE_BLOCKS
+        p = torch.from_numpy(np.repeat(np.repeat(blocks, rep, axis=1), rep, axis=2))
+    else:
+        raise ValueError(f"pattern: expected one of {', '.join(BENCH_PATTERNS)}, got {name!r}")
+    return p.to(torch.float32).contiguous()
+
+
 def read_pattern(path: str, size: int) -> torch.Tensor:
     """A picked pattern from an image file (sRGB-decoded for 8/16-bit files), resized to size^2."""
     import cv2
