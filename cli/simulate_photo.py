@@ -1,4 +1,5 @@
-"""``python -m reconstruct.scene``: simulate a capture photo of a procedural material (the bundled example)."""
+"""``svbrdf-simulate``: simulate a capture photo of a procedural material (the bundled example), with
+reconstruct.scene."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from cli.common import (
     writable_file,
 )
 
-PROG = "python -m reconstruct.scene"
+PROG = "svbrdf-simulate"
 EXAMPLE = f"""example:
   {PROG} --seed 1000000 --out photo.jpg --truth truth/
   {PROG} --seed 1000000 --out photo.jpg --width 800 --height 600 --fov 70 --no-frame --yaw 5

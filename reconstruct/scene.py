@@ -32,7 +32,7 @@ those units). Sensor noise (:class:`SensorNoise`) is shot noise (Poisson in phot
 ``electrons_at_white`` of them for a value of 1) plus Gaussian read noise, seeded; noisy values
 may dip slightly below 0 in the dark (:func:`write_photo` clips to [0, 1]).
 
-Run ``python -m reconstruct.scene --help`` for the command that simulates a photo of a procedural
+``svbrdf-simulate`` (cli/simulate_photo.py) is the command that simulates a photo of a procedural
 material under a model's pattern (the bundled example is made by ``scripts/make_example.sh``).
 """
 
@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -352,9 +351,3 @@ def write_photo(path: str | os.PathLike, linear: np.ndarray, fov_x: float, quali
     spec.attribute("Compression", f"jpeg:{int(quality)}")
     target = os.fspath(path)
     write_pixels(target, codes, spec)
-
-
-if __name__ == "__main__":  # python -m reconstruct.scene: the command lives with the other commands
-    from cli.simulate_photo import main
-
-    sys.exit(main())

@@ -8,4 +8,4 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 if [ -z "${VIRTUAL_ENV:-}" ] && [ -f .venv/bin/activate ]; then . .venv/bin/activate; fi
 rm -rf reconstruct/data/example_truth
-python -m reconstruct.scene --seed 1000000021 --out reconstruct/data/example_photo.jpg --width 1600 --height 1200 --fov 70 --frame --size 256 --quality 92 --noise-seed 0 --supersample 2 --truth reconstruct/data/example_truth
+svbrdf-simulate --seed 1000000021 --out reconstruct/data/example_photo.jpg --width 1600 --height 1200 --fov 70 --frame --size 256 --quality 92 --noise-seed 0 --supersample 2 --truth reconstruct/data/example_truth

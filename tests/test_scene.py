@@ -140,17 +140,17 @@ def test_jpeg_carries_the_field_of_view_and_says_it_is_simulated(tmp_path):
     assert np.abs(srgb(back) - srgb(np.clip(linear, 0, 1))).mean() < 2 / 255
 
 
-def test_module_command_writes_a_photo_and_its_truth(tmp_path):
+def test_simulate_command_writes_a_photo_and_its_truth(tmp_path):
     out, truth = tmp_path / "photo.jpg", tmp_path / "truth"
-    cmd = [sys.executable, "-m", "reconstruct.scene", "--seed", "1000000003", "--out", str(out), "--width", "240",
+    cmd = [sys.executable, "-m", "cli.simulate_photo", "--seed", "1000000003", "--out", str(out), "--width", "240",
            "--height", "180", "--size", "16", "--truth", str(truth)]
     result = subprocess.run(cmd, capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert sorted(os.listdir(truth)) == ["diffuse.png", "maps.exr", "normal.png", "roughness.png", "specular.png"]
     spec = oiio.ImageInput.open(str(out)).spec()
     assert (spec.width, spec.height) == (240, 180)
-    assert "python -m reconstruct.scene --seed 1000000003" in spec.get_string_attribute("ImageDescription")
-    bad = subprocess.run([sys.executable, "-m", "reconstruct.scene", "--seed", "1", "--out", str(tmp_path / "x.gif")],
+    assert "svbrdf-simulate --seed 1000000003" in spec.get_string_attribute("ImageDescription")
+    bad = subprocess.run([sys.executable, "-m", "cli.simulate_photo", "--seed", "1", "--out", str(tmp_path / "x.gif")],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
 
