@@ -190,3 +190,28 @@ def test_rendering_loss_is_zero_for_the_truth_and_grows_with_any_map():
     assert pattern.grad is None  # the pattern is held fixed by this term
     with pytest.raises(ValueError, match="shape"):
         rendering_loss(maps, maps[..., :4], pattern, setup)
+
+
+def test_rendering_loss_gradient_stays_finite_where_a_normal_faces_the_camera():
+    from ltcrender.geometry import CaptureSetup
+    from ltcrender.torch_ltc import render_torch
+    from reconstruct.losses import render_for_loss, rendering_loss
+
+    # A uniform material whose normal at pixel (16, 0) of 32 x 32 points straight at the camera, so
+    # cos theta_v = 1 there, where the oracle's sqrt(1 - cos theta_v) has an infinite derivative.
+    values = torch.tensor([-0.057428762316703796, 0.007760185282677412, 0.9983194470405579, 0.3427034616470337,
+                           0.14723452925682068, 0.1463104784488678, 0.6440001726150513, 0.06632062792778015,
+                           0.052226025611162186, 0.04906634986400604])
+    pattern, setup = torch.full((3, 16, 16), 0.5), CaptureSetup()
+    grads = []
+    for render in (render_torch, render_for_loss):
+        maps = values[None, :, None, None].expand(1, 10, 32, 32).clone().requires_grad_(True)
+        render(maps, pattern, setup).sum().backward()
+        grads.append(maps.grad)
+    finite = torch.isfinite(grads[0])
+    assert torch.isfinite(grads[1]).all()
+    assert torch.equal(grads[1][finite], grads[0][finite])  # only the non-finite entries are changed
+    target = values[None, :, None, None].expand(1, 10, 32, 32).clone()
+    pred = (target + 0.01).requires_grad_(True)
+    rendering_loss(pred, target, pattern, setup).backward()
+    assert torch.isfinite(pred.grad).all() and pred.grad.abs().sum() > 0
