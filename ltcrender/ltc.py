@@ -1,8 +1,10 @@
-"""The LTC renderer's OpenCL host side: the pattern pyramid, the forward pass, the backward pass.
+"""The LTC renderer's OpenCL host side: the pattern pyramid, the forward pass, the backward passes
+to the pattern and to the maps.
 
 Kernels: ``kernels/pyramid.cl`` (the filtered pyramid and its adjoint) and
-``kernels/ltc_render.cl`` (forward, and the fetches' backward). ``ltcrender.render`` wraps
-these in a ``torch.autograd.Function``; ``ltcrender.torch_ltc`` is the same renderer in torch.
+``kernels/ltc_render.cl`` (forward, the fetches' backward, and the backward to the maps, whose
+adjoint maths is ``kernels/ltc_adjoint_terms.h``). ``ltcrender.render`` wraps these in a
+``torch.autograd.Function``; ``ltcrender.torch_ltc`` is the same renderer in torch.
 
 Speed: the forward kernel renders LANES (16 or 8) pixels per work-item in SIMD (PoCL does not
 vectorise the float3 code of one pixel per work-item); the per-pixel maths is written once for a
@@ -13,6 +15,10 @@ multiple of LANES). The backward adds fetch gradients into one private pyramid p
 ranges in order, no atomics) and one kernel per level sums the parts and applies the pyramid's
 adjoint, clearing the parts for the next call. Device buffers are reused between calls
 (``BufferPool``): first-touch page faults of fresh scratch buffers cost more than the kernels.
+Where the maps' gradient is wanted (``forward(..., maps_grad=True)``), the forward also records
+each fetch's colour, its derivatives in (u, v, lod) and its argmax choice (the same texel
+gathers), and ``backward_maps`` recomputes each pixel's shading and runs its adjoint, MAPS_LANES
+pixels per work-item.
 """
 
 from __future__ import annotations
@@ -30,10 +36,16 @@ from .tables import LTCTable
 
 FETCHES = {"paper": 0, "original": 1, "peak": 2}
 RECORD_STRIDE = 12  # kernels/ltc_render.cl
+FETCH_RECORD_STRIDE = 26  # kernels/ltc_render.cl, per pixel where maps_grad
 # Pixels per work-item of the forward kernel and of the backward's steps, one per SIMD lane
 # (BRDF_VECTOR_WIDTH of kernels/ltc_render.cl), per precision: 16 floats fill the AVX-512
 # registers PoCL targets here (a little faster than 8); the double build (tests) keeps 8.
 LANES = {"float": 16, "double": 8}
+# Pixels per work-item of the backward to the maps (kernels/ltc_render.cl
+# ltc_render_maps_backward), a divisor of both LANES: its per-pixel state is several times the
+# forward's, and on this machine (AVX2, no AVX-512) 8 float lanes ran it 1.3x faster than 16 and
+# 3x faster than 4 (8 x 128^2 maps, the kernels timed interleaved).
+MAPS_LANES = 8
 # The forward kernel's work-group size (global sizes are padded to a multiple of it).
 RENDER_LOCAL_SIZE = 32
 SCENE_STRIDE = 23
@@ -124,10 +136,12 @@ def scene_params(setup: CaptureSetup, opts: LTCOptions) -> np.ndarray:
 def _kernels(precision: str) -> dict:
     import pyopencl as cl
 
-    names = {"pyramid.cl": ((), ("pyramid_down", "pyramid_down_adjoint", "pyramid_adjoint_parts", "clear_words")),
-             "ltc_render.cl": ((("BRDF_VECTOR_WIDTH", str(LANES[precision])),), ("ltc_render", "fetch_backward_parts"))}
+    names = [("pyramid.cl", (), ("pyramid_down", "pyramid_down_adjoint", "pyramid_adjoint_parts", "clear_words")),
+             ("ltc_render.cl", (("BRDF_VECTOR_WIDTH", str(LANES[precision])),),
+              ("ltc_render", "ltc_render_for_maps", "fetch_backward_parts")),
+             ("ltc_render.cl", (("BRDF_VECTOR_WIDTH", str(MAPS_LANES)),), ("ltc_render_maps_backward",))]
     out = {}
-    for file, (defines, kernels) in names.items():
+    for file, defines, kernels in names:
         program = runtime.get_program(file, precision, defines)
         out.update({k: cl.Kernel(program, k) for k in kernels})
     return out
@@ -194,6 +208,11 @@ class ForwardState:
     plane_pad: int  # each image's pixels padded to a multiple of LANES (the records' layout)
     pattern_shape: tuple[int, int, int]
     opts: LTCOptions
+    # forward(..., maps_grad=True) only: the fetch records of ltc_render_maps_backward, and the
+    # scene it renders again
+    fetch_records: object = None
+    setup: CaptureSetup | None = None
+    table: LTCTable | None = None
 
 
 def build_pyramid(pattern: np.ndarray, precision: str = "float") -> tuple[object, object, np.ndarray]:
@@ -226,27 +245,32 @@ def read_pyramid(pattern: np.ndarray, precision: str = "float") -> list[np.ndarr
 
 
 def forward(svbrdf: np.ndarray, pattern: np.ndarray, setup: CaptureSetup, table: LTCTable,
-            opts: LTCOptions) -> tuple[np.ndarray, ForwardState]:
-    """Render ``svbrdf [B, 10, H, W]`` under ``pattern [3, Hp, Wp]``: ``image [B, 3, H, W]``."""
+            opts: LTCOptions, maps_grad: bool = False) -> tuple[np.ndarray, ForwardState]:
+    """Render ``svbrdf [B, 10, H, W]`` under ``pattern [3, Hp, Wp]``: ``image [B, 3, H, W]``.
+    ``maps_grad``: also record what :func:`backward_maps` needs (the same image)."""
     real = runtime.real_dtype(opts.precision)
     b, _, h, w = svbrdf.shape
     image = np.empty((b, 3, h, w), real)
     lanes = LANES[opts.precision]
+    assert lanes % MAPS_LANES == 0
     plane_pad = -(-h * w // lanes) * lanes
+    k = _kernels(opts.precision)
     with runtime.Submission() as sub:
         pyr, levels, layout = build_pyramid(pattern, opts.precision)
         image_buf = POOL.take(image.nbytes)
         records = POOL.take(b * plane_pad * RECORD_STRIDE * real.itemsize)
-        _launch(_kernels(opts.precision)["ltc_render"], b * plane_pad // lanes,
+        fetch_records = POOL.take(b * plane_pad * FETCH_RECORD_STRIDE * real.itemsize) if maps_grad else None
+        _launch(k["ltc_render_for_maps" if maps_grad else "ltc_render"], b * plane_pad // lanes,
                 sub.share(np.ascontiguousarray(svbrdf, real)), np.int32(b), np.int32(h), np.int32(w),
                 np.int32(plane_pad), pyr, levels, np.int32(len(layout)), np.int32(max(pattern.shape[1:])),
                 table.device_buffer(opts.precision), np.int32(table.size),
                 runtime.to_device(scene_params(setup, opts).astype(real)), np.int32(FETCHES[opts.fetch]),
-                image_buf, records, local=RENDER_LOCAL_SIZE)
+                image_buf, records, *([fetch_records] if maps_grad else []), local=RENDER_LOCAL_SIZE)
         runtime.from_device(image_buf, image)
     POOL.give(pyr, image_buf)
-    state = ForwardState(records, levels, layout, b, h * w, plane_pad, tuple(pattern.shape), opts)
-    weakref.finalize(state, POOL.give, records)
+    state = ForwardState(records, levels, layout, b, h * w, plane_pad, tuple(pattern.shape), opts,
+                         fetch_records, setup if maps_grad else None, table if maps_grad else None)
+    weakref.finalize(state, POOL.give, records, *([fetch_records] if maps_grad else []))
     return image, state
 
 
@@ -273,5 +297,40 @@ def backward(state: ForwardState, grad_image: np.ndarray) -> np.ndarray:
                     state.levels, np.int32(len(layout)), np.int32(level))
         out = runtime.from_device(grad, np.empty((3, hp, wp), real))  # level 0 leads the buffer
     ZEROED_POOL.give(partial)  # every level was read, so all of it is zero again
+    POOL.give(grad)
+    return out
+
+
+def backward_maps(state: ForwardState, grad_image: np.ndarray, svbrdf: np.ndarray) -> np.ndarray:
+    """The gradient of the loss with respect to the maps, ``[B, 10, H, W]`` (normal 0:3 as the 3 raw
+    channels, diffuse 3:6, roughness 6, specular 7:10), from ``dL/dimage``; ``state`` from
+    ``forward(svbrdf, ..., maps_grad=True)`` of the same ``svbrdf``.
+
+    Per pixel (each pixel's colour depends on its own maps only: no sums across pixels, so the
+    result is deterministic), ``ltc_render_maps_backward`` recomputes the shading and runs its
+    analytic adjoint (kernels/ltc_adjoint_terms.h), with the fetched pattern's derivatives in
+    (u, v, lod) that the forward recorded. Piecewise: the fetch's argmax among p1..p5, the clamps of
+    the fetch, the table and the LOD, the horizon clipping's case, the frame's fallback and the
+    lit test are held where the forward made them (the renderer is discontinuous across the
+    argmax and the lit test, only kinked across the rest); d sqrt(1 - cos theta) / d cos theta is
+    bounded at normal incidence (LTC_U_MIN, kernels/ltc_table.h)."""
+    if state.fetch_records is None:
+        raise ValueError("backward_maps: the forward pass was run without maps_grad=True")
+    opts = state.opts
+    real = runtime.real_dtype(opts.precision)
+    b, _, h, w = svbrdf.shape
+    if (b, h * w) != (state.batch, state.plane):
+        raise ValueError(f"backward_maps: svbrdf {list(svbrdf.shape)} is not the one rendered")
+    out = np.empty((b, 10, h, w), real)
+    with runtime.Submission() as sub:
+        grad = POOL.take(out.nbytes)
+        _launch(_kernels(opts.precision)["ltc_render_maps_backward"], b * state.plane_pad // MAPS_LANES,
+                sub.share(np.ascontiguousarray(svbrdf, real)), np.int32(b), np.int32(h), np.int32(w),
+                np.int32(state.plane_pad), state.fetch_records, np.int32(LANES[opts.precision]),
+                np.int32(len(state.layout)), np.int32(max(state.pattern_shape[1:])),
+                state.table.device_buffer(opts.precision), np.int32(state.table.size),
+                runtime.to_device(scene_params(state.setup, opts).astype(real)), np.int32(FETCHES[opts.fetch]),
+                sub.share(np.ascontiguousarray(grad_image, real)), grad, local=RENDER_LOCAL_SIZE)
+        runtime.from_device(grad, out)
     POOL.give(grad)
     return out

@@ -24,18 +24,28 @@ def default_table() -> LTCTable:
 
 
 class _LTCRender(torch.autograd.Function):
-    """Forward and backward of the LTC renderer; gradients reach the pattern only."""
+    """Forward and backward of the LTC renderer; gradients reach the pattern and, where
+    ``maps_grad`` (decided by ``render``: the forward records more for it), the maps."""
 
     @staticmethod
-    def forward(ctx, pattern, svbrdf, setup, table, opts):  # type: ignore[override]
-        image, state = ltc.forward(svbrdf.detach().numpy(), pattern.detach().numpy(), setup, table, opts)
+    def forward(ctx, pattern, svbrdf, setup, table, opts, maps_grad):  # type: ignore[override]
+        image, state = ltc.forward(svbrdf.detach().numpy(), pattern.detach().numpy(), setup, table, opts,
+                                   maps_grad=maps_grad)
         ctx.state = state
+        if maps_grad:
+            ctx.save_for_backward(svbrdf)  # refuses a backward after svbrdf was changed in place
         return torch.from_numpy(image)
 
     @staticmethod
     def backward(ctx, grad_image):  # type: ignore[override]
-        grad = ltc.backward(ctx.state, grad_image.detach().contiguous().numpy())
-        return torch.from_numpy(grad), None, None, None, None
+        grad = grad_image.detach().contiguous().numpy()
+        grad_pattern = grad_maps = None
+        if ctx.needs_input_grad[0]:
+            grad_pattern = torch.from_numpy(ltc.backward(ctx.state, grad))
+        if ctx.needs_input_grad[1]:
+            (svbrdf,) = ctx.saved_tensors
+            grad_maps = torch.from_numpy(ltc.backward_maps(ctx.state, grad, svbrdf.detach().numpy()))
+        return grad_pattern, grad_maps, None, None, None, None
 
 
 def render(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | None = None,
@@ -46,7 +56,11 @@ def render(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | No
     Args:
         svbrdf: ``[B, 10, H, W]`` float32 (float64 with ``options.precision="double"``), CPU, in
             the layout of docs/conventions.md section 2: unit normals, albedos and roughness in [0, 1].
-            Never differentiated: a tensor that requires grad is refused.
+            With ``method="ltc"`` the result is differentiable in it (all 10 channels; the normal's
+            gradient is with respect to the 3 raw channels, which the renderer uses as given):
+            analytic and per pixel, deterministic, piecewise where the renderer is (the fetch's
+            choice among p1..p5 and the lit test are discontinuities the gradient does not see;
+            ``ltcrender.ltc.backward_maps``). ``method="exact"`` refuses maps that require grad.
         pattern: ``[3, Hp, Wp]`` float, CPU, values in [0, 1]; row 0 is the screen's +y edge,
             column 0 its -x edge. With ``method="ltc"`` the result is differentiable in it;
             ``method="exact"`` is not, and refuses a pattern that requires grad.
@@ -66,12 +80,12 @@ def render(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | No
             raise ValueError(f"{name}: expected a torch.Tensor, got {type(value).__name__}")
     check_svbrdf(svbrdf)
     check_pattern(pattern)
-    if svbrdf.requires_grad:
-        raise ValueError("svbrdf: requires grad, but render() gives gradients with respect to the "
-                         "pattern only; pass svbrdf.detach() if the maps are data")
     if method == "exact":
         from .exact import render_exact
 
+        if svbrdf.requires_grad:
+            raise ValueError("svbrdf: requires grad, but method='exact' is not differentiable; use "
+                             "method='ltc', or pass svbrdf.detach() to render it as data")
         if pattern.requires_grad:
             raise ValueError("pattern: requires grad, but method='exact' is not differentiable; use "
                              "method='ltc', or pass pattern.detach() to render it as data")
@@ -82,7 +96,9 @@ def render(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | No
     options = options or ltc.LTCOptions()
     dtype = torch.float64 if options.precision == "double" else torch.float32
     table = table or default_table()
-    return _LTCRender.apply(pattern.to(dtype).contiguous(), svbrdf.to(dtype).contiguous(), setup, table, options)
+    maps_grad = svbrdf.requires_grad and torch.is_grad_enabled()
+    return _LTCRender.apply(pattern.to(dtype).contiguous(), svbrdf.to(dtype).contiguous(), setup, table, options,
+                            maps_grad)
 
 
 __all__ = ["render", "check_svbrdf", "check_pattern", "default_table"]

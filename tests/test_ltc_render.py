@@ -353,12 +353,6 @@ def test_purely_diffuse_material_gets_no_gradient_when_truncated(precision):
     assert g_fresnel.abs().max() > 0
 
 
-def test_svbrdf_requiring_grad_is_refused():
-    svbrdf = materials("small").requires_grad_(True)
-    with pytest.raises(ValueError, match="pattern only"):
-        render(svbrdf, make_pattern("constant", 4, 4))
-
-
 # ------------------------------------------------------------------------------ analytic: a parallel rectangle
 
 def corner_form_factor(a, b, c):
