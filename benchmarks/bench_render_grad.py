@@ -51,7 +51,8 @@ def smooth_pattern(hp: int, wp: int, dtype=torch.float64) -> torch.Tensor:
 
 def tilted_materials(seeds: list[int], size: int, tilt_deg: float) -> torch.Tensor:
     """Procedural materials (float64) with each normal replaced by one tilted up to tilt_deg in a
-    random direction."""
+    random direction, albedos and roughness moved inside [0.02, 0.98] (finite differences step
+    both ways)."""
     from reconstruct.procedural import generate_batch
 
     maps = generate_batch(seeds, size).double()
@@ -61,6 +62,7 @@ def tilted_materials(seeds: list[int], size: int, tilt_deg: float) -> torch.Tens
     maps[:, 0] = tilt.sin() * phi.cos()
     maps[:, 1] = tilt.sin() * phi.sin()
     maps[:, 2] = tilt.cos()
+    maps[:, 3:10] = maps[:, 3:10].clamp(0.02, 0.98)
     return maps
 
 
