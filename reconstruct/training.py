@@ -71,6 +71,10 @@ class TrainConfig:
     batch: int = 8  # global batch (split over ranks)
     seed: int = 0
     data: str = "procedural"  # or a folder of Deschaintre et al. 2018 strips
+    # procedural families: "v1" (the original eleven structures) or "v2" (v1 widened with partial
+    # metalness, coatings, smooth variation and mixes; procedural.FAMILY_MIXES). Validation stays
+    # on the v1 held-out set, so the curves of runs on either compare.
+    families: str = "v1"
     pattern: str = "learned"  # learned | constant | linear | step | point | picked:PATH
     pattern_size: int = 256
     lr: float = 5e-4  # network (Adam)
@@ -122,6 +126,9 @@ class TrainConfig:
                              f"{', '.join(patterns.PATTERN_PARAMETRIZATIONS)}, got {self.pattern_parametrization!r}")
         if not (isinstance(self.pattern_grid, int) and 0 <= self.pattern_grid <= self.pattern_size):
             raise InputError(f"config: pattern_grid must be an integer in [0, pattern_size], got {self.pattern_grid!r}")
+        if self.families not in procedural.FAMILY_MIXES:
+            raise InputError(f"config: families must be one of {', '.join(sorted(procedural.FAMILY_MIXES))}, "
+                             f"got {self.families!r}")
         if not (isinstance(self.data_workers, int) and self.data_workers >= 0):
             raise InputError(f"config: data_workers must be an integer >= 0, got {self.data_workers!r}")
         if not self.render_loss_weight >= 0:
@@ -253,13 +260,13 @@ _STRIP_SOURCES: dict[tuple, _StripSource] = {}
 
 
 def batch_materials(data: str, size: int, seed: int, step: int, batch: int, rank: int = 0,
-                    world: int = 1) -> torch.Tensor:
+                    world: int = 1, families: str = "v1") -> torch.Tensor:
     """The training materials ``[batch / world, 10, size, size]`` of ``step`` on ``rank``: procedural
     (``data == "procedural"``) or from a folder of Deschaintre et al. strips. A pure function of its
     arguments, so a worker process makes the very batch the training process would."""
     seeds = batch_seeds(step, batch, rank, world)
     if data == "procedural":
-        return procedural.generate_batch(seeds, size)
+        return procedural.generate_batch(seeds, size, families)
     key = (data, size, seed)
     if key not in _STRIP_SOURCES:  # indexing the folder once per process
         from .deschaintre import DeschaintreDataset
@@ -281,8 +288,9 @@ class BatchPrefetcher:
     OpenCL and OpenMP state.
     """
 
-    def __init__(self, workers: int, args: tuple, depth: int | None = None) -> None:
+    def __init__(self, workers: int, args: tuple, depth: int | None = None, families: str = "v1") -> None:
         self.args = args  # (data, size, seed) ...
+        self.families = families
         self.tail = None  # ... and (batch, rank, world)
         self.depth = depth or 2 * workers
         self.pool = concurrent.futures.ProcessPoolExecutor(
@@ -297,7 +305,8 @@ class BatchPrefetcher:
             self.tail = (batch, rank, world)
         for s in range(step, step + self.depth + 1):
             if s not in self.pending:
-                self.pending[s] = self.pool.submit(batch_materials, *self.args, s, *self.tail)
+                self.pending[s] = self.pool.submit(batch_materials, *self.args, s, *self.tail,
+                                                   families=self.families)
         return self.pending.pop(step).result()
 
     def close(self) -> None:
@@ -366,9 +375,9 @@ class Trainer:
         c = self.config
         if c.data_workers:
             if self.prefetcher is None:
-                self.prefetcher = BatchPrefetcher(c.data_workers, (c.data, c.size, c.seed))
+                self.prefetcher = BatchPrefetcher(c.data_workers, (c.data, c.size, c.seed), families=c.families)
             return self.prefetcher.get(step, c.batch, self.rank, self.world)
-        return batch_materials(c.data, c.size, c.seed, step, c.batch, self.rank, self.world)
+        return batch_materials(c.data, c.size, c.seed, step, c.batch, self.rank, self.world, c.families)
 
     def close(self) -> None:
         """Stop the data workers, if any (a later step starts them again)."""

@@ -211,7 +211,28 @@ def test_every_lever_on_trains_and_logs_the_rendering_loss(tmp_path):
     assert model.net.config()["normal_output"] == "height" and model.net.global_in is not None
 
 
+def test_families_choose_the_training_materials_and_the_workers_follow(tmp_path):
+    from reconstruct import procedural
+
+    seeds = training.batch_seeds(3, 6)
+    v1 = training.batch_materials("procedural", 16, 0, 3, 6)
+    v2 = training.batch_materials("procedural", 16, 0, 3, 6, families="v2")
+    assert torch.equal(v1, procedural.generate_batch(seeds, 16, "v1"))
+    assert torch.equal(v2, procedural.generate_batch(seeds, 16, "v2"))
+    # the v2 mix keeps v1's material wherever a seed draws the classic family, and only there
+    same = [torch.equal(a, b) for a, b in zip(v1, v2, strict=True)]
+    assert same == [procedural.draw_family(s, "v2") == "classic" for s in seeds] and not all(same)
+    prefetcher = training.BatchPrefetcher(1, ("procedural", 16, 0), families="v2")
+    try:
+        assert torch.equal(prefetcher.get(3, 6, 0, 1), v2)
+    finally:
+        prefetcher.close()
+    trainer = training.Trainer(tiny_config(tmp_path, 1, families="v2"))
+    assert torch.equal(trainer.batch_materials(0), training.batch_materials("procedural", 16, 0, 0, 2, families="v2"))
+
+
 @pytest.mark.parametrize("bad, message", [
+    ({"families": "v3"}, "families"),
     ({"data_workers": -1}, "data_workers"), ({"render_loss_weight": -1.0}, "render_loss_weight"),
     ({"render_loss_weight": 1.0, "pattern": "point"}, "render_loss_weight"),
     ({"loss_balance": "equal"}, "loss_balance"), ({"network": {"normal_output": "free"}}, "normal_output"),
