@@ -38,6 +38,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import torch
@@ -79,6 +80,21 @@ def pct(x: float) -> str:
     return f"{100 * x:.0f} %"
 
 
+@dataclass
+class Summary:
+    """What the tables are made from (also what ``results.json`` holds, so ``--from-results`` can
+    write them again without refitting)."""
+
+    args: dict
+    names: list[str]
+    families: list[str]
+    n_held: int
+    outside_names: list[str]
+    pattern_names: list[str]
+    results: dict
+    elapsed: float
+
+
 class Study:
     """The materials (held-out then outside, one batch), their truths, inputs and the results."""
 
@@ -116,6 +132,14 @@ class Study:
                          "constant": torch.ones(3, PATTERN_TEXELS, PATTERN_TEXELS),
                          "ramp": identifiability.ramp_pattern(PATTERN_TEXELS)}
         self.results: dict = {"fits": {}, "bounds": {}, "subsets": {}, "singular": {}, "floor": {}}
+        o = self.split(self.truth)["outside"]
+        if len(o):
+            constant = baselines.predict_mean_maps(baselines.best_constant_material(o), o)
+            self.results["best_constant"] = map_rmse(constant, o)
+
+    def summary(self, elapsed: float) -> Summary:
+        return Summary(vars(self.args), self.names, self.families, self.n_held, list(self.outside_names),
+                       self.pattern_names, self.results, elapsed)
 
     def split(self, t: torch.Tensor) -> dict[str, torch.Tensor]:
         return {"held-out": t[:self.n_held], "outside": t[self.n_held:]}
@@ -216,8 +240,8 @@ def outcome_cell(entry: dict, sets: list[str]) -> str:
                       for s in sets)
 
 
-def header(study: Study, elapsed: float) -> list[str]:
-    args, r = study.args, study.results
+def header(study: Summary) -> list[str]:
+    args, r, elapsed = argparse.Namespace(**study.args), study.results, study.elapsed
     outside = "" if args.outside is None else f" --outside {args.outside}"
     floor = "; ".join(f"{p}: " + ", ".join(f"{s} {pct(v['median'])} / {pct(v['max'])}"
                                            for s, v in r["floor"][p].items()) for p in study.pattern_names)
@@ -226,7 +250,8 @@ def header(study: Study, elapsed: float) -> list[str]:
         f"--lm {args.lm} --lm-all {args.lm_all} --adam {args.adam}`; {study.n_held} held-out procedural materials "
         f"(seeds {study.names[0]}..{study.names[study.n_held - 1]}) and {len(study.outside_names)} of the outside "
         f"set, made at 128 x 128 and area-downsampled to {args.size} x {args.size}; inputs exact-rendered, fits and "
-        f"Jacobians by the torch oracle; noise {100 * NOISE_RELATIVE:.0f} % of each pixel's radiance; "
+        f"Jacobians by the torch oracle; noise {100 * NOISE_RELATIVE:.0f} % of each pixel's radiance, floored at "
+        f"{100 * NOISE_RELATIVE:.0f} % of the material's mean radiance; "
         f"{elapsed / 60:.0f} minutes with `torch.set_num_threads(1)` (the exact renderer's OpenCL uses its own "
         f"threads) on the shared 2-core machine.", "",
         "Cells are `held-out / outside`. *Determined*: Cramer-Rao bound below "
@@ -237,13 +262,13 @@ def header(study: Study, elapsed: float) -> list[str]:
         f"its exact render, relative image RMSE, median / max: {floor}.", ""]
 
 
-def tables(study: Study, elapsed: float) -> tuple[str, str]:
+def tables(study: Summary) -> tuple[str, str]:
     """(the markdown tables, the conclusion paragraph)."""
     r = study.results
     pats = study.pattern_names
     fits = r["fits"]
     sets = [s for s in SETS if s in fits[pats[0]][START]["scores"]]
-    out = header(study, elapsed)
+    out = header(study)
     out += ["### Each map alone (the other three known)", "",
             "Map RMSE of the start (flat normal, mean maps) and of the fit (per-pixel LM, for the normal and the "
             "roughness after a per-pixel grid search, `identifiability.search_start`; the normal also from a height "
@@ -275,8 +300,7 @@ def tables(study: Study, elapsed: float) -> tuple[str, str]:
                 out.append(f"| {p} | {label} | " + " | ".join(cells) + f" | {outcome_cell(e, sets)} | "
                            f"{both(e['image_error'], sets, pct)} |")
     if "outside" in sets:
-        o = study.split(study.truth)["outside"]
-        bc = map_rmse(baselines.predict_mean_maps(baselines.best_constant_material(o), o), o)
+        bc = r["best_constant"]
         out.append("| - | best constant material for the outside set | " + " | ".join(
             f"- / {fmt(bc[k])}" for k in (*MAPS, "average")) + " | | |")
     out += ["", "### Which map combinations are locally determined", "",
@@ -317,46 +341,101 @@ def tables(study: Study, elapsed: float) -> tuple[str, str]:
     return "\n".join(out), conclusion(study)
 
 
-def conclusion(study: Study) -> str:
-    """The rule-based answer: which maps a better network can win, which need a better pattern, and
-    which a prior (the rule is stated in the text)."""
-    fits = study.results["fits"]
+def conclusion(study: Summary) -> str:
+    """The answer the study is for, by a stated rule: which maps a better network can win, which need a
+    better pattern, and which a prior."""
+    r = study.results
+    fits = r["fits"]
     pats = study.pattern_names
     weights = {"held-out": study.n_held, "outside": len(study.outside_names)}
 
     def pooled(p: str, label: str, m: str) -> float:
-        """The map's RMSE over both sets (pixel-weighted)."""
+        """The map's RMSE over both sets (pixel-weighted; for "average", the mean of the four)."""
+        if m == "average":
+            return sum(pooled(p, label, k) for k in MAPS) / len(MAPS)
         sc = fits[p][label]["scores"]
         return (sum(sc[s][m] ** 2 * weights[s] for s in sc) / sum(weights[s] for s in sc)) ** 0.5
 
-    def recovered(p: str, label: str, m: str) -> bool:
-        return pooled(p, label, m) <= RECOVERED * pooled(p, START, m)
+    def share(p: str, label: str, outcome: str) -> float:
+        px = fits[p][label]["pixels"]
+        return sum(px[s][outcome] * weights[s] for s in px) / sum(weights[s] for s in px)
 
-    network, pattern, prior = [], [], []
+    start = {m: pooled(pats[0], START, m) for m in (*MAPS, "average")}
+    alone = {m: {p: min(pooled(p, label, m) for label in (f"{m} alone", "normal alone, height field")
+                        if label in fits[p] and (label.startswith(m)))
+                 for p in pats} for m in MAPS}
+    network, pattern, prior, lines = [], [], [], []
     for m in MAPS:
-        alone = {p: recovered(p, f"{m} alone", m) or (m == "normal" and recovered(p, "normal alone, height field", m))
-                 for p in pats}
-        others = [p for p in pats if p != "shipped" and alone[p]]
-        if alone.get("shipped"):
+        rec = {p: alone[m][p] <= RECOVERED * start[m] for p in pats}
+        best = min(pats, key=lambda p: alone[m][p])
+        figures = ", ".join(f"{alone[m][p]:.3f} {p}" for p in pats)
+        lines.append(f"{m} {start[m]:.3f} -> {figures}")
+        if rec.get("shipped"):
             network.append(m)
-        elif others:
-            pattern.append(f"{m} (under {' and '.join(others)})")
+            if best != "shipped" and alone[m][best] <= RECOVERED * alone[m]["shipped"]:
+                pattern.append(f"{m} (to {alone[m][best]:.3f} under {best} instead of {alone[m]['shipped']:.3f})")
+        elif any(rec.values()):
+            pattern.append(f"{m} (recovered under {', '.join(p for p in pats if rec[p])} only)")
         else:
             prior.append(m)
-    joint = {p: [m for m in MAPS if recovered(p, "all maps", m) or recovered(p, "all maps, height field", m)]
+    text = (f"Rule: a map is *recoverable* under a pattern when, the other three known, the fit brings its RMSE "
+            f"(both sets pooled) to at most {RECOVERED}x the flat/mean start's; it *needs a better pattern* when "
+            f"another pattern recovers it to at most {RECOVERED}x of what the shipped one does. Alone (start -> "
+            f"best fit per pattern): {'; '.join(lines)}. So, given the other maps, a better network can win "
+            f"{', '.join(network) or 'nothing'} from the shipped pattern's image; a better pattern would win "
+            f"{'; '.join(pattern) or 'nothing'}; and {', '.join(prior) or 'nothing'} "
+            f"{'needs' if len(prior) == 1 else 'need'} a prior, recoverable under no pattern.")
+    if "normal" in prior:
+        label, height = "normal alone", "normal alone, height field"
+        amb = ", ".join(f"{100 * share(p, label, 'ambiguous'):.0f} % {p}" for p in pats)
+        amb_h = ", ".join(f"{100 * share(p, height, 'ambiguous'):.0f} % {p}" for p in pats)
+        per_pixel = {p: pooled(p, label, "normal") for p in pats}
+        integrable = {p: pooled(p, height, "normal") for p in pats}
+        text += (" The per-pixel normal fits explain the image (median error "
+                 f"{', '.join(pct(fits[p][label]['image_error']['held-out']) for p in pats)} held-out) with wrong "
+                 f"normals on {amb} of the pixels, ending at RMSE "
+                 + ", ".join(f"{per_pixel[p]:.3f} {p}" for p in pats) + f" against flat's {start['normal']:.3f}; "
+                 f"from a height field (integrable) the ambiguous pixels fall to {amb_h} and the RMSE is "
+                 + ", ".join(f"{integrable[p]:.3f} {p}" for p in pats) + ".")
+    joint = {p: [m for m in MAPS if min(pooled(p, label, m) for label in ("all maps", "all maps, height field"))
+                 <= RECOVERED * start[m]] for p in pats}
+    sv = {p: [v["median"][2] for v in r["singular"][p].values()] for p in pats}
+    multi = {}
+    for key in r["subsets"][pats[0]]:
+        if "," in key:
+            d = {p: sum(r["subsets"][p][key][s] * weights[s] for s in r["subsets"][p][key]) / sum(weights.values())
+                 for p in pats}
+            if max(d.values()) > 0.01:
+                multi[key] = d
+    short = {p: sum(sum(v["rank"][:3]) * weights[s] for s, v in r["singular"][p].items()) / sum(weights.values())
              for p in pats}
-    text = (f"Rule: a map is *recoverable* under a pattern when the fit with the other maps known brings its RMSE "
-            f"(both sets pooled) to at most {RECOVERED}x the flat/mean start's. Under the shipped pattern: "
-            f"{', '.join(network) or 'none'} (what a better network can win, given the rest); only under another "
-            f"pattern: {', '.join(pattern) or 'none'} (what needs a better pattern); under none: "
-            f"{', '.join(prior) or 'none'} (what needs a prior). With all maps free the fits recover "
-            + "; ".join(f"under {p}: {', '.join(v) or 'none'}" for p, v in joint.items())
-            + " (one RGB value per pixel for nine unknowns: the rest must come from priors, spatial context or more "
-            "patterns).")
+    text += (" Per pixel the image determines at most three numbers of nine (the Jacobian's third singular value, "
+             "median: " + ", ".join(f"{p} {'/'.join(f'{x:.0f}' for x in sv[p])}" for p in pats)
+             + f"; pixels with fewer than three directions determined to {DETERMINED}: "
+             + ", ".join(f"{100 * short[p]:.0f} % {p}" for p in pats)
+             + "); of the subsets of two or more maps only "
+             + (", ".join(f"{k.replace(',', ' + ')} ({', '.join(f'{100 * v:.0f} % {p}' for p, v in d.items())})"
+                          for k, d in multi.items()) or "none")
+             + " are locally determined on more than 1 % of the pixels. With all maps free the fits explain the "
+             "image (median error " + ", ".join(pct(fits[p]["all maps"]["image_error"]["held-out"]) for p in pats)
+             + " held-out) and recover "
+             + ("; ".join(f"under {p}: {', '.join(v)}" for p, v in joint.items() if v) or "no map under any pattern")
+             + " (" + ", ".join(f"{p} average {pooled(p, 'all maps', 'average'):.3f}" for p in pats)
+             + f" against the start's {start['average']:.3f}): whatever is not in those three numbers must come from "
+             "priors and spatial context, i.e. from the network.")
     if "network" in fits.get("shipped", {}) and PRIOR_FIT in fits["shipped"]:
-        gain = [f"{m} {pooled('shipped', 'network', m):.3f} -> {pooled('shipped', PRIOR_FIT, m):.3f}" for m in MAPS]
-        text += (f" From the network's prediction, with a Gaussian prior of {PRIOR_SIGMA} towards it, fitting the "
-                 "image moves the RMSE (network -> fit): " + ", ".join(gain) + ".")
+        gain = [f"{m} {pooled('shipped', 'network', m):.3f} -> {pooled('shipped', PRIOR_FIT, m):.3f}"
+                for m in (*MAPS, "average")]
+        moved = pooled("shipped", "network", "average") - pooled("shipped", PRIOR_FIT, "average")
+        err = pct(fits["shipped"][PRIOR_FIT]["image_error"]["held-out"])
+        text += (f" Started from the network's prediction with a Gaussian prior of {PRIOR_SIGMA} towards it, fitting "
+                 f"the image (to a median error of {err}) {'barely moves' if abs(moved) < 0.01 else 'moves'} the "
+                 "maps (network -> fit: " + ", ".join(gain) + ")")
+        if abs(moved) < 0.01:
+            text += (": the image holds little that the network left unused and a per-pixel fit could take; what "
+                     "is left to win is in the priors (what the network infers from context)"
+                     + (f" and, for {', '.join(m.split(' ')[0] for m in pattern)}, in the pattern" if pattern else ""))
+        text += "."
     return text
 
 
@@ -374,22 +453,29 @@ def main() -> None:
     p.add_argument("--cache", default="/tmp/bench_cache")
     p.add_argument("--out", default=str(ROOT / "runs" / "identifiability"))
     p.add_argument("--no-benchmarks-md", action="store_true", help="do not write BENCHMARKS.md (trial runs)")
+    p.add_argument("--from-results", default=None,
+                   help="write the tables again from a results.json of an earlier run (no fitting)")
     args = p.parse_args()
-    torch.set_num_threads(1)
-    start = time.perf_counter()
-    study = Study(args)
-    for name in study.pattern_names:
-        study.run_pattern(name)
-    text, concl = tables(study, time.perf_counter() - start)
+    out = Path(args.out)
+    if args.from_results:
+        summary = Summary(**json.loads(Path(args.from_results).read_text()))
+    else:
+        torch.set_num_threads(1)
+        start = time.perf_counter()
+        study = Study(args)
+        for name in study.pattern_names:
+            study.run_pattern(name)
+        summary = study.summary(time.perf_counter() - start)
+        out.mkdir(parents=True, exist_ok=True)
+        tmp = out / f".results.json.tmp-{os.getpid()}"
+        tmp.write_text(json.dumps(asdict(summary), indent=1))
+        os.replace(tmp, out / "results.json")
+    text, concl = tables(summary)
     body = "## Identifiability: what one image tells (`benchmarks/identifiability.py`)\n\n" + text + \
         "\n\n**Conclusion.** " + concl
     print(body)
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "tables.md").write_text(body + "\n")
-    tmp = out / f".results.json.tmp-{os.getpid()}"
-    tmp.write_text(json.dumps({"names": study.names, "families": study.families, **study.results}, indent=1))
-    os.replace(tmp, out / "results.json")
     if not args.no_benchmarks_md:
         write_section(ROOT / "BENCHMARKS.md", "identifiability", body)
 

@@ -8,9 +8,10 @@ Fits (:func:`fit_maps`)
     of :func:`height_slopes`, parametrised as a sum of a few upsampled resolutions so that low
     frequencies move as fast as high ones); diffuse and specular albedos as sigmoids of their *encoded*
     (sRGB) values, roughness as a sigmoid. Any subset of the maps is free, the others are held at given
-    values. The objective is the negative log-likelihood under :func:`noise_sigma` (relative noise of
-    :data:`NOISE_RELATIVE` of each pixel's radiance), plus, with a prior, ``((e - e_prior) /
-    prior_sigma)^2`` summed over the free encoded channels, per pixel: a MAP estimate. Materials of a
+    values. The objective is the negative log-likelihood under :func:`noise_sigma` (noise of
+    :data:`NOISE_RELATIVE` of each pixel's radiance, floored at that of the material's mean), plus,
+    with a prior, ``((e - e_prior) / prior_sigma)^2`` summed over the free encoded channels, per
+    pixel: a MAP estimate. Materials of a
     batch are independent (each parameter's gradient comes from its own material only, and Adam is
     per parameter), so one batched fit is the same as one fit per material.
 
@@ -23,9 +24,10 @@ Local linearisation (:func:`local_jacobian`, :func:`cramer_rao`)
     roughness (1) and the encoded specular (3). Whitened by the noise, the Jacobian's singular values say
     how many directions of the pixel's 9 unknowns the image pins down (at most 3: one RGB value per
     pixel), and the Cramer-Rao bound of a subset of maps, the others known, is the inverse of its
-    Fisher information. A weak Gaussian prior of :data:`BOUND_PRIOR_STD` per encoded parameter (the
-    spread of a uniform on [0, 1]) is added to the information (the Bayesian, van Trees form), so an
-    undetermined direction reads as that spread, not infinity.
+    Fisher information (the noise of :func:`noise_sigma`). A weak Gaussian prior of
+    :data:`BOUND_PRIOR_STD` per encoded parameter (the spread of a uniform on [0, 1]) is added to the
+    information (the Bayesian, van Trees form), so an undetermined direction reads as that spread,
+    not infinity.
 """
 
 from __future__ import annotations
@@ -47,7 +49,11 @@ from .encoding import DIFFUSE, MAP_SLICES, NORMAL, ROUGHNESS, SPECULAR, linear_t
 MAPS = ("normal", "diffuse", "roughness", "specular")
 PARAMETER_SLICES = {"normal": slice(0, 2), "diffuse": slice(2, 5), "roughness": slice(5, 6), "specular": slice(6, 9)}
 NOISE_RELATIVE = 0.01  # sensor noise: 1 % of the pixel's radiance per channel ...
-NOISE_FLOOR = 0.01  # ... but never below 1 % of 1 % of the material's mean radiance (dark pixels)
+# ... but never below 1 % of the material's mean radiance (a read-noise floor). Without it the
+# darkest channel rules the fits: under the shipped (yellow) pattern the blue channel is 7x darker
+# than the red one, and there the oracle is ~19 % off the exact render (red ~2 %), so a 1e-4 floor
+# made the truth itself score ~125 noise variances per pixel, almost all of it blue.
+NOISE_FLOOR = 1.0
 BOUND_PRIOR_STD = 1 / math.sqrt(12)  # std of a uniform on [0, 1]: what "not determined" reads as
 DETERMINED = 0.02  # a map is locally determined where its bound is below this (encoded RMSE)
 PRIOR_SIGMA = 0.15  # the network prior's spread per encoded channel (about its held-out map RMSE)
@@ -72,12 +78,17 @@ class Oracle:
     options: LTCOptions | None = None
 
     def render(self, maps: torch.Tensor) -> torch.Tensor:
+        if maps.requires_grad:
+            # the oracle's view frame divides by |v - n (n.v)|, whose float32 gradient overflows where a
+            # normal meets the view vector; such a pixel's step is dropped rather than poisoning Adam
+            maps = maps.clone()
+            maps.register_hook(lambda g: torch.nan_to_num(g, nan=0.0, posinf=0.0, neginf=0.0))
         return render_torch(maps, self.pattern.to(maps.dtype), self.setup, self.table, self.options)
 
 
 def noise_sigma(image: torch.Tensor) -> torch.Tensor:
-    """Per-pixel, per-channel noise std of ``image [B, 3, H, W]``: :data:`NOISE_RELATIVE` of the radiance,
-    floored at :data:`NOISE_FLOOR` of that of the material's mean radiance."""
+    """Per-pixel, per-channel noise std of ``image [B, 3, H, W]``: :data:`NOISE_RELATIVE` of the larger of
+    the radiance and :data:`NOISE_FLOOR` times the material's mean radiance (over pixels and channels)."""
     floor = NOISE_FLOOR * image.mean(dim=(1, 2, 3), keepdim=True)
     return NOISE_RELATIVE * torch.maximum(image, floor)
 
