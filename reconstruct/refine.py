@@ -1,0 +1,318 @@
+"""Refinement of predicted maps against the photo (issue 16 item 2): inverse rendering through the
+online renderer's OpenCL backward to the maps (``ltcrender.render`` with maps that require grad).
+
+Starting from the network's maps, :func:`refine` makes their render under the capture's pattern
+and setup match the rectified photo, as a MAP estimate:
+
+- **Unknowns.** The maps, through ``reconstruct.identifiability.MapParameters`` (normals as two
+  slopes per pixel, albedos and roughness as logits of their encoded values: every step gives
+  valid maps), and, for a real photo, one gain per colour channel (``gains``): the exposure and
+  white balance the capture leaves unknown, ``photo ~ gain * render(maps)``.
+- **Data term.** ``((gain render - photo) / sigma)^2`` per unmasked pixel and channel, sigma
+  ``image_sigma`` relative to the photo (with the floor of ``identifiability.noise_sigma``): the
+  online renderer's own error against the exact one (1.5 to 8 %, BENCHMARKS.md) is what limits
+  the match, more than sensor noise.
+- **Prior.** The network's maps: ``((e - e_net) / prior_sigma)^2`` per encoded channel (the
+  encoding of the RMSE figures; one width per map, from what one image determines: loose for the
+  diffuse albedo, tight for the specular albedo, which changes the image least), and
+  ``((gain - 1) / gain_sigma)^2`` per channel. The gains are solved in closed form at every step
+  (weighted least squares with that prior as a ridge: variable projection), the maps by Adam.
+- **Coherence.** The correction ``e - e_net`` is smooth: ``smoothness`` times a Charbonnier total
+  variation of it (in units of ``prior_sigma``), so that the prediction's own detail stays and the
+  correction does not turn into per-pixel noise. One RGB value per pixel leaves about 9 unknowns
+  per pixel open; the prior and the coherence term are what decide the rest.
+- **Mask.** Pixels clipped in the photo (:func:`clip_mask`) or not finite carry no data term.
+- **Coarse to fine.** The fit runs on ``levels`` resolutions (halving, area-averaged photo and
+  maps), each starting from the previous one's correction upsampled: at the coarse levels the
+  level of detail is coarser too and a tilt's gradient reaches the pattern's broad structure.
+  The render of averaged maps is not the average of the render, so each coarse level fits the
+  averaged photo plus the start's own difference between the two (the full approximation scheme
+  of multigrid): a start that matches the photo is left where it is at every level.
+- **Budget.** ``steps`` Adam steps in all (a half-cosine decay per level) or until
+  ``time_limit`` seconds; a stop at a coarse level still returns full-resolution maps.
+
+``refine(..., steps=0)`` returns the start unchanged.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import torch
+
+from ltcrender import render
+from ltcrender.geometry import CaptureSetup
+from ltcrender.ltc import LTCOptions
+
+from .encoding import NORMAL
+from .identifiability import NOISE_RELATIVE, MapParameters, encoded_parts, noise_sigma
+
+REFINE_STEPS = 200  # svbrdf-run --refine without a number
+TIME_LIMIT_S = 30.0
+LR = 0.05  # Adam's rate on the slopes and logits
+PRIOR_SIGMA = (0.05, 0.3, 0.1, 0.03)  # per encoded channel of normal, diffuse, roughness, specular
+IMAGE_SIGMA = 0.05  # relative: the online renderer's own error against the exact one
+SMOOTHNESS = 1.0
+GAIN_SIGMA = 0.3  # the exposure and white balance of a real capture are that uncertain
+LEVELS = 3
+MIN_LEVEL_SIZE = 16  # no coarse level below this many pixels a side
+CLIP_LEVEL = 0.99  # a rectified 8/16-bit photo's pixel at or above this is taken as clipped
+CHARBONNIER_EPS = 1e-3
+# Adam's epsilon, for an objective summed over pixels (a pixel's gradient is of order one where
+# it misfits the photo by a few per cent): a pixel that already matches to rounding gets no step,
+# where the default 1e-8 moves every parameter by the full rate whatever its gradient's size
+# (from the truth, 200 steps drifted to 0.007 map RMSE with it).
+ADAM_EPS = 1e-2
+ProgressFunction = Callable[[int, int, float], None]  # (step done, steps, current re-render error)
+
+
+@dataclass(frozen=True)
+class RefineOptions:
+    """The budget and the weights of :func:`refine` (module docstring)."""
+
+    steps: int = REFINE_STEPS
+    time_limit: float | None = TIME_LIMIT_S
+    lr: float = LR
+    prior_sigma: tuple[float, float, float, float] = PRIOR_SIGMA
+    image_sigma: float = IMAGE_SIGMA
+    smoothness: float = SMOOTHNESS
+    gains: bool = True
+    gain_sigma: float = GAIN_SIGMA
+    levels: int = LEVELS
+    render_options: LTCOptions = field(default_factory=LTCOptions)
+
+    def __post_init__(self) -> None:
+        if self.steps < 0:
+            raise ValueError(f"steps: expected a non-negative integer, got {self.steps}")
+        if self.time_limit is not None and not self.time_limit > 0:
+            raise ValueError(f"time_limit: expected a positive number of seconds, got {self.time_limit}")
+        if len(self.prior_sigma) != 4:
+            raise ValueError(f"prior_sigma: expected 4 values (normal, diffuse, roughness, specular), got "
+                             f"{self.prior_sigma}")
+        if not (self.lr > 0 and min(self.prior_sigma) > 0 and self.image_sigma > 0 and self.gain_sigma > 0):
+            raise ValueError("lr, prior_sigma, image_sigma and gain_sigma: must be positive")
+        if self.smoothness < 0 or self.levels < 1:
+            raise ValueError("smoothness: must be >= 0; levels: must be >= 1")
+
+
+@dataclass
+class RefineResult:
+    svbrdf: torch.Tensor  # [B, 10, H, W] the refined maps
+    gains: torch.Tensor  # [B, 3] the colour gains (ones where not free)
+    error_before: torch.Tensor  # [B] re-render error of the start (rerender_error, gains 1)
+    error_after: torch.Tensor  # [B] of the result, with its gains
+    steps: int  # Adam steps taken
+    seconds: float
+    stopped: str  # "steps" or "time"
+    losses: list[float] = field(default_factory=list)
+
+
+def clip_mask(crop: torch.Tensor, level: float = CLIP_LEVEL) -> torch.Tensor:
+    """``[B, 1, H, W]`` True where the rectified photo ``crop [B, 3, H, W]`` (in the photo's own
+    units, before exposure and white balance) is usable: finite, and below ``level`` in every
+    channel (an 8/16-bit photo clips at 1)."""
+    return (torch.isfinite(crop) & (crop < level)).all(dim=1, keepdim=True)
+
+
+def rerender_error(svbrdf: torch.Tensor, photo: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup,
+                   gains: torch.Tensor | None = None, mask: torch.Tensor | None = None,
+                   options: LTCOptions | None = None) -> torch.Tensor:
+    """``[B]`` relative re-render error over the unmasked pixels:
+    ``sqrt(sum (gain render - photo)^2) / sqrt(sum photo^2)``."""
+    with torch.no_grad():
+        image = render(svbrdf.detach(), pattern.detach(), setup, options=options)
+        return _relative_error(_apply_gains(image, gains), photo, mask)
+
+
+def _relative_error(image: torch.Tensor, photo: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    m = torch.ones_like(photo[:, :1]) if mask is None else mask.to(photo.dtype)
+    photo = torch.nan_to_num(photo) * m
+    num = ((image * m - photo) ** 2).sum(dim=(1, 2, 3))
+    return num.sqrt() / (photo ** 2).sum(dim=(1, 2, 3)).sqrt().clamp_min(1e-30)
+
+
+def _apply_gains(image: torch.Tensor, gains: torch.Tensor | None) -> torch.Tensor:
+    return image if gains is None else image * gains[:, :, None, None]
+
+
+def _best_gains(image: torch.Tensor, photo: torch.Tensor, weight: torch.Tensor, gain_sigma: float) -> torch.Tensor:
+    """``[B, 3]`` the gains g minimising ``sum weight (g image - photo)^2 + ((g - 1) / gain_sigma)^2``."""
+    with torch.no_grad():
+        ridge = 1 / gain_sigma ** 2
+        return ((weight * image * photo).sum(dim=(2, 3)) + ridge) / ((weight * image * image).sum(dim=(2, 3)) + ridge)
+
+
+def _area_half(x: torch.Tensor) -> torch.Tensor:
+    return torch.nn.functional.avg_pool2d(x, 2)
+
+
+def _downsample_maps(svbrdf: torch.Tensor) -> torch.Tensor:
+    """Area-averaged maps at half the resolution, normals renormalised."""
+    out = _area_half(svbrdf)
+    out[:, NORMAL] = torch.nn.functional.normalize(out[:, NORMAL], dim=1)
+    return out
+
+
+def _levels(size: tuple[int, int], levels: int) -> int:
+    """How many resolutions (halving) fit: sizes divisible by 2 and at least MIN_LEVEL_SIZE."""
+    h, w = size
+    n = 1
+    while n < levels and h % 2 == 0 and w % 2 == 0 and min(h, w) // 2 >= MIN_LEVEL_SIZE:
+        h, w, n = h // 2, w // 2, n + 1
+    return n
+
+
+def _charbonnier_tv(x: torch.Tensor) -> torch.Tensor:
+    """``[B]`` the Charbonnier total variation of ``x [B, C, H, W]``, summed over pixels and
+    channels."""
+    dx = x[..., :, 1:] - x[..., :, :-1]
+    dy = x[..., 1:, :] - x[..., :-1, :]
+    eps2 = CHARBONNIER_EPS ** 2
+    return ((dx * dx + eps2).sqrt() - CHARBONNIER_EPS).sum(dim=(1, 2, 3)) + \
+        ((dy * dy + eps2).sqrt() - CHARBONNIER_EPS).sum(dim=(1, 2, 3))
+
+
+@contextlib.contextmanager
+def _one_torch_thread() -> Iterator[None]:
+    """torch on one thread for the duration: the refinement's elementwise work is small, and a
+    second torch thread contends with PoCL's for the cores (10 to 25 times slower per step on
+    this 2-core machine, measured at 128 x 128)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+def refine(svbrdf: torch.Tensor, photo: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup,
+           options: RefineOptions | None = None, mask: torch.Tensor | None = None,
+           progress: ProgressFunction | None = None) -> RefineResult:
+    """Refine ``svbrdf [B, 10, H, W]`` (the network's maps: start and prior) so that its render
+    under ``pattern [3, Hp, Wp]`` and ``setup`` matches ``photo [B, 3, H, W]`` (rectified, in
+    the renderer's radiance units up to the unknown gains); ``mask [B, 1, H, W]`` marks the usable
+    pixels (all when None). ``progress(step, steps, error)`` is called after every step."""
+    with _one_torch_thread():
+        return _refine(svbrdf, photo, pattern, setup, options or RefineOptions(), mask, progress)
+
+
+def _refine(svbrdf: torch.Tensor, photo: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup,
+            options: RefineOptions, mask: torch.Tensor | None, progress: ProgressFunction | None) -> RefineResult:
+    if svbrdf.dim() != 4 or svbrdf.shape[1] != 10 or photo.shape != (svbrdf.shape[0], 3, *svbrdf.shape[2:]):
+        raise ValueError(f"refine: expected svbrdf [B, 10, H, W] and photo [B, 3, H, W] of the same size, got "
+                         f"{list(svbrdf.shape)} and {list(photo.shape)}")
+    start_time = time.perf_counter()
+    net = svbrdf.detach().float().contiguous()
+    photo = photo.detach().float()
+    mask = torch.ones_like(photo[:, :1], dtype=torch.bool) if mask is None else mask.bool()
+    mask = mask & torch.isfinite(photo).all(dim=1, keepdim=True)
+    photo = torch.nan_to_num(photo)
+    pattern = pattern.detach().float()
+    opts = options.render_options
+    b = net.shape[0]
+    error_before = rerender_error(net, photo, pattern, setup, mask=mask, options=opts)
+    gains = torch.ones(b, 3)
+    if options.steps == 0:
+        return RefineResult(net.clone(), torch.ones(b, 3), error_before, error_before.clone(), 0,
+                            time.perf_counter() - start_time, "steps")
+
+    # the pyramid of the problem: finest first
+    n_levels = _levels(tuple(net.shape[2:]), options.levels)
+    nets, photos, masks = [net], [photo], [mask]
+    offsets = [torch.zeros_like(photo)]  # each level's render minus the start's averaged fine one
+    with torch.no_grad():
+        averaged = render(net, pattern, setup, options=opts)
+        for _ in range(n_levels - 1):
+            nets.append(_downsample_maps(nets[-1]))
+            photos.append(_area_half(photos[-1]))
+            masks.append(-torch.nn.functional.max_pool2d(-masks[-1].float(), 2) > 0.5)  # all four usable
+            averaged = _area_half(averaged)
+            offsets.append(render(nets[-1], pattern, setup, options=opts) - averaged)
+    free = ("normal", "diffuse", "roughness", "specular")
+    bases = [MapParameters(n, free).pixel.detach() for n in nets]  # the network's parameters per level
+    # steps per level: a quarter of the budget to each coarser level, the rest to the finest
+    per_level = [options.steps // (4 if k else 1) for k in range(n_levels)]
+    per_level[0] = options.steps - sum(per_level[1:])
+    correction = torch.zeros_like(bases[-1])
+    losses: list[float] = []
+    done, stopped, error = 0, "steps", float("nan")
+    def objective(params: MapParameters, level: int, sigma: torch.Tensor, prior: dict) -> tuple:
+        """(image, per-pixel data + prior [B, H, W], coherence [B]) of the current parameters."""
+        maps = params.maps()
+        if maps.requires_grad:  # a non-finite gradient (a degenerate view frame) drops that pixel's step
+            maps.register_hook(lambda g: torch.nan_to_num(g, nan=0.0, posinf=0.0, neginf=0.0))
+        image = render(maps, pattern, setup, options=opts) - offsets[level]
+        if options.gains:  # the best gains for this image (no gradient through them)
+            gains.copy_(_best_gains(image, photos[level], masks[level] / sigma ** 2, options.gain_sigma))
+        image = _apply_gains(image, gains)
+        data = (((image - photos[level]) / sigma) ** 2 * masks[level]).sum(1)
+        enc = encoded_parts(maps)
+        delta = torch.cat([(enc[m] - prior[m]) / sig for m, sig in zip(free, options.prior_sigma, strict=True)], 1)
+        return image, data + (delta ** 2).sum(1), options.smoothness * _charbonnier_tv(delta)
+
+    for level in range(n_levels - 1, -1, -1):
+        params = MapParameters(nets[level], free)
+        prior = {k: v.detach() for k, v in encoded_parts(nets[level]).items()}
+        sigma = (noise_sigma(photos[level]) * (options.image_sigma / NOISE_RELATIVE)).detach()
+        if level == 0:
+            # each pixel keeps the best parameters its own objective (data and prior) has seen,
+            # starting from the network's: a pixel only changes where its fit improved
+            with torch.no_grad():
+                _, best_objective, _ = objective(params, 0, sigma, prior)
+            best = params.pixel.detach().clone()
+        with torch.no_grad():
+            params.pixel.copy_(bases[level] + correction)
+        adam = torch.optim.Adam([params.pixel], lr=options.lr, eps=ADAM_EPS)
+        n_steps = per_level[level]
+        for step in range(n_steps + (level == 0)):  # the finest level evaluates its last step's result
+            if options.time_limit is not None and time.perf_counter() - start_time >= options.time_limit:
+                stopped = "time"
+            last = step == n_steps or stopped == "time"
+            with torch.set_grad_enabled(not last):
+                image, per_pixel, coherence = objective(params, level, sigma, prior)
+            if level == 0:
+                better = per_pixel.detach() < best_objective
+                best = torch.where(better[:, None], params.pixel.detach(), best)
+                best_objective = torch.where(better, per_pixel.detach(), best_objective)
+            if last:
+                break
+            for group in adam.param_groups:
+                group["lr"] = options.lr * 0.5 * (1 + math.cos(math.pi * step / n_steps))
+            loss = per_pixel.sum(dim=(1, 2)) + coherence
+            adam.zero_grad()
+            loss.sum().backward()
+            adam.step()
+            done += 1
+            losses.append(float(loss.detach().sum()))
+            if progress is not None:
+                error = float(_relative_error(image.detach(), photos[level], masks[level]).mean())
+                progress(done, options.steps, error)
+        correction = (best if level == 0 else params.pixel.detach()) - bases[level]
+        if stopped == "time":
+            break
+        if level:
+            correction = torch.nn.functional.interpolate(correction, scale_factor=2, mode="bilinear",
+                                                         align_corners=False)
+    # a stop at a coarse level: its correction, upsampled to full resolution
+    while correction.shape[2:] != bases[0].shape[2:]:
+        correction = torch.nn.functional.interpolate(correction, scale_factor=2, mode="bilinear", align_corners=False)
+    final = MapParameters(net, free)
+    with torch.no_grad():
+        final.pixel.copy_(bases[0] + correction)
+        maps = final.maps().detach().contiguous()
+    if options.gains:  # those of the final maps
+        with torch.no_grad():
+            sigma = noise_sigma(photo) * (options.image_sigma / NOISE_RELATIVE)
+            gains = _best_gains(render(maps, pattern, setup, options=opts), photo, mask / sigma ** 2,
+                                options.gain_sigma)
+    error_after = rerender_error(maps, photo, pattern, setup, gains, mask, opts)
+    return RefineResult(maps, gains, error_before, error_after, done, time.perf_counter() - start_time, stopped,
+                        losses)
+
+
+__all__ = ["RefineOptions", "RefineResult", "refine", "rerender_error", "clip_mask", "REFINE_STEPS",
+           "TIME_LIMIT_S"]

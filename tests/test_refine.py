@@ -1,0 +1,125 @@
+"""``reconstruct.refine``: maps refined against a photo through the OpenCL backward to the maps,
+on synthetic cases with a known answer (32 x 32 procedural materials, LTC-rendered photos)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from ltcrender import CaptureSetup, render
+from reconstruct.metrics import map_rmse
+from reconstruct.procedural import generate_batch
+from reconstruct.refine import RefineOptions, clip_mask, refine, rerender_error
+
+SETUP = CaptureSetup()
+
+
+def pattern() -> torch.Tensor:
+    y, x = torch.meshgrid(torch.linspace(0, 1, 32), torch.linspace(0, 1, 32), indexing="ij")
+    return torch.stack([0.2 + 0.7 * x, 0.9 - 0.6 * y, 0.5 + 0.4 * torch.sin(6 * x * y)]).contiguous()
+
+
+def truth(seeds=(3, 8)) -> torch.Tensor:
+    maps = generate_batch(list(seeds), 32)
+    maps[:, 3:10] = maps[:, 3:10].clamp(0.02, 0.98)
+    return maps
+
+
+def perturbed(maps: torch.Tensor) -> torch.Tensor:
+    """A wrong start: diffuse too dark, roughness shifted, normals flattened."""
+    start = maps.clone()
+    start[:, 3:6] *= 0.6
+    start[:, 6] = (start[:, 6] + 0.15).clamp(0.05, 0.95)
+    start[:, 0:3] = torch.nn.functional.normalize(start[:, 0:3] * torch.tensor([0.5, 0.5, 1.0])[None, :, None, None],
+                                                  dim=1)
+    return start
+
+
+def test_refinement_lowers_the_rerender_error_and_moves_towards_the_answer():
+    gt = truth()
+    photo = render(gt, pattern(), SETUP)
+    start = perturbed(gt)
+    result = refine(start, photo, pattern(), SETUP, RefineOptions(steps=80, time_limit=None, gains=False))
+    assert result.svbrdf.shape == gt.shape and result.steps == 80 and result.stopped == "steps"
+    assert (result.error_after < 0.5 * result.error_before).all()
+    assert torch.allclose(result.error_before, rerender_error(start, photo, pattern(), SETUP))
+    before, after = map_rmse(start, gt), map_rmse(result.svbrdf, gt)
+    assert after["diffuse"] < 0.7 * before["diffuse"]  # the darkened albedo comes back
+    assert after["average"] < before["average"]
+    # valid maps: unit normals, albedos and roughness in [0, 1]
+    assert torch.allclose(result.svbrdf[:, 0:3].norm(dim=1), torch.ones(1), atol=1e-5)
+    assert result.svbrdf[:, 3:10].min() >= 0 and result.svbrdf[:, 3:10].max() <= 1
+
+
+@pytest.mark.parametrize("gains", [False, True])
+def test_refinement_from_the_truth_stays_there(gains):
+    """Starting from the truth on LTC-rendered inputs (the issue: within 0.01 RMSE): every pixel
+    keeps the best parameters its own objective has seen, and the gains are solved in closed form,
+    so nothing moves."""
+    gt = truth()
+    photo = render(gt, pattern(), SETUP)
+    result = refine(gt, photo, pattern(), SETUP, RefineOptions(steps=60, time_limit=None, gains=gains))
+    assert map_rmse(result.svbrdf, gt)["average"] <= 0.01
+    assert torch.allclose(result.gains, torch.ones(2, 3), atol=1e-3)
+    assert (result.error_after <= 1e-3).all()
+
+
+def test_unknown_gains_are_recovered():
+    gt = truth()
+    true_gains = torch.tensor([1.25, 1.0, 0.8])
+    photo = render(gt, pattern(), SETUP) * true_gains[None, :, None, None]
+    result = refine(gt, photo, pattern(), SETUP, RefineOptions(steps=20, time_limit=None))
+    assert torch.allclose(result.gains, true_gains.expand(2, 3), rtol=2e-3)
+    assert map_rmse(result.svbrdf, gt)["average"] <= 0.01
+    assert (result.error_before > 0.1).all() and (result.error_after < 1e-3).all()
+
+
+def test_masked_pixels_carry_no_data():
+    """A clipped block of the photo, masked by clip_mask, leaves a refinement from the truth where
+    it is; unmasked, the same block pulls the maps away."""
+    gt = truth()
+    photo = render(gt, pattern(), SETUP)
+    photo[:, :, 4:12, 4:12] = 1.0  # clipped
+    mask = clip_mask(photo)
+    assert not mask[:, :, 4:12, 4:12].any() and mask.float().mean() > 0.9
+    opts = RefineOptions(steps=30, time_limit=None, gains=False)
+    masked = refine(gt, photo, pattern(), SETUP, opts, mask=mask)
+    unmasked = refine(gt, photo, pattern(), SETUP, opts)
+    assert map_rmse(masked.svbrdf, gt)["average"] <= 0.01
+    assert map_rmse(unmasked.svbrdf, gt)["average"] > 2 * map_rmse(masked.svbrdf, gt)["average"] + 1e-3
+
+
+def test_step_count_time_limit_and_progress():
+    gt = truth()
+    photo = render(gt, pattern(), SETUP)
+    start = perturbed(gt)
+    calls = []
+    result = refine(start, photo, pattern(), SETUP, RefineOptions(steps=7, time_limit=None),
+                    progress=lambda done, total, error: calls.append((done, total, error)))
+    assert result.steps == 7 and result.stopped == "steps"
+    assert [c[:2] for c in calls] == [(k, 7) for k in range(1, 8)] and all(c[2] > 0 for c in calls)
+    # a time limit shorter than one step: stops at once, still full-resolution valid maps
+    quick = refine(start, photo, pattern(), SETUP, RefineOptions(steps=500, time_limit=1e-6))
+    assert quick.stopped == "time" and quick.steps < 500 and quick.seconds < 30
+    assert quick.svbrdf.shape == gt.shape and torch.isfinite(quick.svbrdf).all()
+    assert (quick.error_after <= quick.error_before + 1e-6).all()
+
+
+def test_zero_steps_return_the_start():
+    gt = truth()
+    start = perturbed(gt)
+    result = refine(start, render(gt, pattern(), SETUP), pattern(), SETUP, RefineOptions(steps=0))
+    assert torch.equal(result.svbrdf, start) and result.steps == 0
+    assert torch.equal(result.error_after, result.error_before)
+
+
+def test_bad_arguments_raise():
+    with pytest.raises(ValueError, match="steps"):
+        RefineOptions(steps=-1)
+    with pytest.raises(ValueError, match="time_limit"):
+        RefineOptions(time_limit=0)
+    with pytest.raises(ValueError, match="prior_sigma"):
+        RefineOptions(prior_sigma=(0.1, 0.1))
+    gt = truth()
+    with pytest.raises(ValueError, match="same size"):
+        refine(gt, torch.zeros(2, 3, 16, 16), pattern(), SETUP)
