@@ -15,7 +15,9 @@ a block of ``--block`` consecutive steps, timing all but the first of each block
 data worker made while another trainer ran). Interleaving puts every variant under the same
 background load, which on this shared machine moves single timings by a factor of several; the
 table holds the median step. ``torch.compile``'s first step (compilation) is timed apart.
-Writes the ``<!-- train -->`` section of BENCHMARKS.md.
+OpenMP's wait policy (``OMP_WAIT_POLICY``, read when torch loads) and the thread count are compared
+across processes instead: ``--omp-rounds`` rounds, each starting one child process per variant.
+Writes the ``<!-- train -->`` and ``<!-- train-levers -->`` sections of BENCHMARKS.md.
 
     python benchmarks/bench_train.py [--steps 6] [--warmup 2] [--threads 2] [--rounds 4] [--block 3]
     python benchmarks/bench_train.py --part levers      # the levers' table alone
@@ -46,15 +48,26 @@ PAPER_BATCH = 6
 PAPER_SIZE = 256
 NAFNET_WIDTH32 = {"width": 32, "enc_blocks": [2, 2, 4, 8], "middle_blocks": 12, "dec_blocks": [2, 2, 2, 2]}
 SPLIT = ("data", "render", "network", "critic")
-# Combinations of the throughput levers timed side by side (the first is the shipped config as is).
+# Combinations of the throughput levers timed side by side in one process (the first is the
+# shipped config as is: threads = 2).
 LEVERS = [
     ("shipped config (levers off)", {}),
     ("threads 1", {"threads": 1}),
-    ("data_workers 1", {"data_workers": 1}),
     ("channels_last", {"channels_last": True}),
-    ("channels_last, data_workers 1", {"channels_last": True, "data_workers": 1}),
-    ("channels_last, compile", {"channels_last": True, "compile": True}),
-    ("channels_last, compile, data_workers 1", {"channels_last": True, "compile": True, "data_workers": 1}),
+    ("threads 1, channels_last", {"threads": 1, "channels_last": True}),
+    ("threads 1, channels_last, data_workers 1", {"threads": 1, "channels_last": True, "data_workers": 1}),
+    ("threads 1, channels_last, compile", {"threads": 1, "channels_last": True, "compile": True}),
+    ("threads 1, channels_last, compile, data_workers 1",
+     {"threads": 1, "channels_last": True, "compile": True, "data_workers": 1}),
+]
+# OpenMP's wait policy is read when torch loads, so it is compared across processes: each round
+# starts one child per variant (environment, config changes), alternately.
+OMP_VARIANTS = [
+    ("threads 2, OpenMP default (shipped as is)", {}, {}),
+    ("threads 2, OMP_WAIT_POLICY=PASSIVE", {"OMP_WAIT_POLICY": "PASSIVE"}, {}),
+    ("threads 1", {}, {"threads": 1}),
+    ("threads 2, OMP_WAIT_POLICY=PASSIVE, channels_last", {"OMP_WAIT_POLICY": "PASSIVE"}, {"channels_last": True}),
+    ("threads 1, channels_last", {}, {"threads": 1, "channels_last": True}),
 ]
 
 
@@ -134,6 +147,54 @@ def measure_levers(shipped, threads: int, rounds: int, block: int, warmup: int) 
     return rows
 
 
+def child_steps(config, block: int, warmup: int, threads: int) -> list[float]:
+    """Seconds of ``block`` steps after ``warmup + 1`` untimed ones (a child of :func:`measure_omp`)."""
+    torch.set_num_threads(config.threads or threads)
+    trainer = Trainer(config)
+    try:
+        for _ in range(warmup + 1):
+            trainer.train_step()
+        times = []
+        for _ in range(block):
+            start = time.perf_counter()
+            trainer.train_step()
+            times.append(time.perf_counter() - start)
+    finally:
+        trainer.close()
+    return times
+
+
+def measure_omp(args, rounds: int) -> list[tuple[str, dict]]:
+    """Median step of each of ``OMP_VARIANTS``, a child process per variant and round, alternately."""
+    import json
+    import subprocess
+
+    times: dict[str, list[float]] = {name: [] for name, *_ in OMP_VARIANTS}
+    for _ in range(rounds):
+        for name, env, changes in OMP_VARIANTS:
+            cmd = [sys.executable, __file__, "--config", str(args.config), "--block", str(args.block),
+                   "--warmup", str(args.warmup), "--threads", str(args.threads), "--child", json.dumps(changes)]
+            out = subprocess.run(cmd, env={**os.environ, **env}, capture_output=True, text=True, check=True).stdout
+            times[name] += json.loads(out.strip().splitlines()[-1])
+            print(f"{name}: {statistics.median(times[name]):.3f} s/step so far", flush=True)
+    return [(name, {"seconds": statistics.median(t), "spread": (min(t), max(t)), "count": len(t)})
+            for name, t in times.items()]
+
+
+def omp_lines(rows: list[tuple[str, dict]], args, batch: int, load: str) -> list[str]:
+    base = rows[0][1]["seconds"]
+    lines = ["", "OpenMP's wait policy and the thread count, one child process per variant and round, "
+             f"alternately ({args.omp_rounds} rounds of {args.block} timed steps each after {args.warmup + 1}; "
+             f"`--omp-rounds {args.omp_rounds}`; load average at the end {load}). With threads spinning "
+             "at OpenMP's barriers (its default policy), a core taken by another process stalls both "
+             "threads of every parallel region:", "",
+             "| variant | s / step (median) | range | samples / s | speed-up |", "|---|---|---|---|---|"]
+    for name, r in rows:
+        lines.append(f"| {name} | {r['seconds']:.3f} | {r['spread'][0]:.3f} to {r['spread'][1]:.3f} | "
+                     f"{batch / r['seconds']:.1f} | {base / r['seconds']:.2f}x |")
+    return lines
+
+
 def levers_lines(rows: list[tuple[str, dict]], args, load: str) -> list[str]:
     base = rows[0][1]["seconds"]
     lines = ["### Throughput levers, side by side at the shipped config", "",
@@ -160,23 +221,37 @@ def main() -> None:
     p.add_argument("--block", type=int, default=3, help="consecutive steps per trainer and round")
     p.add_argument("--part", choices=("all", "levers", "settings"), default="all")
     p.add_argument("--print-only", action="store_true", help="print the tables, leave BENCHMARKS.md alone")
+    p.add_argument("--omp-rounds", type=int, default=3, help="rounds of the wait-policy comparison (0: none)")
+    p.add_argument("--child", help=argparse.SUPPRESS)  # JSON config changes: time steps, print them
     args = p.parse_args()
+    if args.child is not None:
+        import json
+
+        with tempfile.TemporaryDirectory() as tmp:
+            config = load_config(args.config, {"out": tmp, **json.loads(args.child)})
+            print(json.dumps(child_steps(config, args.block, args.warmup, args.threads)))
+        return
     torch.set_num_threads(args.threads)
-    rows, lever_rows = [], []
+    rows, lever_rows, omp_rows = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         shipped = load_config(args.config, {"out": tmp})
         if args.part in ("all", "levers"):
             lever_rows = measure_levers(shipped, args.threads, args.rounds, args.block, args.warmup)
             for name, r in lever_rows:
                 print(f"{name}: {r['seconds']:.3f} s/step, {r['samples']:.1f} samples/s", flush=True)
+            omp_rows = measure_omp(args, args.omp_rounds) if args.omp_rounds else []
         if args.part in ("all", "settings"):
             for name, config in settings(shipped):
                 r = measure(config, args.steps, args.warmup)
                 rows.append((name, r))
                 print(f"{name}: {r['seconds']:.3f} s/step, {r['samples']:.1f} samples/s", flush=True)
     load = " ".join(f"{x:.2f}" for x in os.getloadavg())
+    if lever_rows:
+        lever_text = levers_lines(lever_rows, args, load)
+        if omp_rows:
+            lever_text += omp_lines(omp_rows, args, shipped.batch, load)
     if args.part == "levers":  # keep the settings' table that is there, replace the levers'
-        text = levers_lines(lever_rows, args, load)
+        text = lever_text
         print("\n".join(text))
         if not args.print_only:
             write_section(ROOT / "BENCHMARKS.md", "train-levers", "\n".join(text))
@@ -207,7 +282,7 @@ def main() -> None:
     if not args.print_only:
         write_section(ROOT / "BENCHMARKS.md", "train", text)
     if lever_rows:
-        text = "\n".join(levers_lines(lever_rows, args, load))
+        text = "\n".join(lever_text)
         print(text)
         if not args.print_only:
             write_section(ROOT / "BENCHMARKS.md", "train-levers", text)
