@@ -9,6 +9,7 @@ from cli.common import (
     Parser,
     field_of_view,
     non_negative_float,
+    non_negative_int,
     pixel_box,
     positive_float,
     positive_int,
@@ -21,6 +22,7 @@ EXAMPLE = """examples:
   svbrdf-run photo.jpg --out maps/ --markers --white-balance frame
   svbrdf-run photo.jpg --out maps/ --crop 1210,380,1790,960 --exposure auto
   svbrdf-run photo.jpg --out maps/ --size 512             # tiled inference at 512 x 512
+  svbrdf-run photo.jpg --out maps/ --refine               # then 200 steps of refinement
 
 Finding the sample: by default (FOV mode) the camera is taken to stand where the capture
 geometry puts it, looking straight down, and the sample is the mirror-configuration square seen
@@ -31,6 +33,12 @@ Exposure: by default the photo's linear values are radiance in units of the scre
 (lock the exposure so the screen's white would just reach the top of the range); --exposure K
 says the photo is K times brighter than that; --exposure auto matches the brightness the model
 saw in training (an unknown exposure, at the cost of absolute albedo).
+
+Refinement: --refine [STEPS] fits the network's maps to the photo by inverse rendering (the
+online renderer's gradient with respect to the maps), keeping them near the prediction and
+smooth, with unknown colour gains for the exposure and white balance and clipped pixels masked
+(reconstruct/refine.py says how); the re-render error before and after goes into summary.png.
+--refine 0 is no refinement.
 
 Writes normal.png diffuse.png roughness.png specular.png maps.exr rerender.png relit.png
 summary.png material.mtlx into --out.
@@ -58,6 +66,10 @@ def build_parser() -> Parser:
                    help="neutralise a grey-card region, or the frame's white paper (with --markers)")
     p.add_argument("--size", type=positive_int, help="output resolution (default: the model's; larger is tiled)")
     p.add_argument("--force", action="store_true", help="run even for a geometry the model was not trained for")
+    p.add_argument("--refine", type=non_negative_int, nargs="?", const=-1, default=0, metavar="STEPS",
+                   help="refine the maps against the photo for STEPS steps (200 without a number; default 0: none)")
+    p.add_argument("--refine-time", type=positive_float, metavar="SECONDS",
+                   help="time limit of the refinement (default 30)")
     return p
 
 
@@ -67,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     def body() -> int:
         from reconstruct import load_model
         from reconstruct.pipeline import RunOptions, run_photo
+        from reconstruct.refine import REFINE_STEPS
         from svbrdf_base.errors import InputError
         from svbrdf_base.fileio import check_output_folder
 
@@ -77,7 +90,8 @@ def main(argv: list[str] | None = None) -> int:
         mode = "markers" if args.markers else "crop" if args.crop else "fov"
         options = RunOptions(mode=mode, screen=args.screen, distance=args.distance, gap=args.gap,
                              fov_deg=args.fov, crop=args.crop, exposure=args.exposure,
-                             white_balance=args.white_balance, size=args.size, force=args.force)
+                             white_balance=args.white_balance, size=args.size, force=args.force,
+                             refine=REFINE_STEPS if args.refine == -1 else args.refine, refine_time=args.refine_time)
         result = run_photo(args.photo, out, model, options, log=lambda line: print(line, file=sys.stderr))
         for note in result.notes:
             print(note, file=sys.stderr)

@@ -2,8 +2,11 @@
 
 Stages: *decode* (read and linearise the photo), *detection* (find the sample: FOV geometry,
 marker frame or a hand crop; check the capture geometry against the model's), *inference*
-(rectify, expose, white-balance, run the network, tiled above its resolution) and *writing*
-(the maps and the pictures of ``reconstruct.exports``). Nothing is written before the last stage,
+(rectify, expose, white-balance, run the network, tiled above its resolution), *refinement*
+(with ``RunOptions.refine`` steps: ``reconstruct.refine`` fits the maps to the rectified crop
+through the renderer's backward, the whole sample at once at the output size; pixels clipped in
+an 8/16-bit photo are masked) and *writing* (the maps and the pictures of
+``reconstruct.exports``). Nothing is written before the last stage,
 and a failure there removes what was written, so a failed run leaves the output folder as it was.
 """
 
@@ -47,6 +50,8 @@ class RunOptions:
     white_balance: tuple[float, float, float, float] | str | None = None
     size: int | None = None
     force: bool = False
+    refine: int = 0  # refinement steps (0: none)
+    refine_time: float | None = None  # its time limit in seconds (None: reconstruct.refine's default)
 
 
 @dataclass
@@ -196,6 +201,33 @@ def _naming(path: str) -> Iterator[None]:
         raise InputError(text if text.startswith(path) else f"{path}: {text}") from None
 
 
+def _refine(svbrdf: torch.Tensor, crop: torch.Tensor, picture: photo_mod.Photo, homography: np.ndarray, size: int,
+            model: ReconstructionModel, setup: CaptureSetup, options: RunOptions, notes: list[str],
+            log: Callable[[str], None]) -> torch.Tensor:
+    """The refinement stage: the maps fitted to ``crop`` (module docstring), a note of the re-render
+    error before and after."""
+    from .refine import TIME_LIMIT_S, RefineOptions, clip_mask, refine
+
+    mask = None
+    if float(picture.linear.max()) <= 1.0:  # an integer format (or a float photo in its range): it clips at 1
+        mask = clip_mask(photo_mod.rectify(picture.linear, homography, size)[None])
+    every = max(1, options.refine // 10)
+
+    def progress(done: int, total: int, error: float) -> None:
+        if done % every == 0 or done == total:
+            log(f"refinement: step {done}/{total}, re-render error {error:.4f}")
+
+    limit = TIME_LIMIT_S if options.refine_time is None else options.refine_time
+    result = refine(svbrdf, crop, model.pattern, setup, RefineOptions(steps=options.refine, time_limit=limit),
+                    mask=mask, progress=progress)
+    stop = f", stopped by the {limit:g} s time limit" if result.stopped == "time" else ""
+    masked = f", {int((~mask).sum())} clipped pixels masked" if mask is not None and not mask.all() else ""
+    notes.append(f"refinement: re-render error {float(result.error_before[0]):.4f} -> "
+                 f"{float(result.error_after[0]):.4f} ({result.steps} steps, {result.seconds:.1f} s{stop}; "
+                 "colour gains " + ", ".join(f"{g:.3f}" for g in result.gains[0].tolist()) + masked + ")")
+    return result.svbrdf
+
+
 def run_photo(path: str | os.PathLike, out_dir: str | os.PathLike, model: ReconstructionModel,
               options: RunOptions, log: Callable[[str], None] = lambda _: None) -> RunResult:
     """Photo at ``path`` -> maps and pictures in ``out_dir`` (module docstring).
@@ -240,6 +272,10 @@ def run_photo(path: str | os.PathLike, out_dir: str | os.PathLike, model: Recons
     tiles = (lambda done, total: log(f"inference: tile {done}/{total}")) if size > train_size else None
     svbrdf = predict_maps(model, crop, size=size, progress=tiles)
     timings["inference"] = time.perf_counter() - t0
+    if options.refine:
+        t0 = time.perf_counter()
+        svbrdf = _refine(svbrdf, crop, picture, homography, size, model, setup, options, notes, log)
+        timings["refinement"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     metadata = {"svbrdf_source_photo": os.path.basename(picture.path), "svbrdf_find_mode": options.mode,
