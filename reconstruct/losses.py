@@ -83,18 +83,12 @@ def combine_terms(terms: dict[str, torch.Tensor], loss_balance: str = "none") ->
 
 def render_for_loss(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
     """The rendering loss's renderer: ``[B, 10, H, W]`` maps under ``pattern [3, Hp, Wp]`` ->
-    ``[B, 3, H, W]``, differentiable in the maps (today the torch LTC oracle; swap it here).
+    ``[B, 3, H, W]``, differentiable in the maps: the online renderer's OpenCL op
+    (``ltcrender.render``, whose backward to the maps keeps ``sqrt(1 - cos theta_v)``'s derivative
+    finite at normal incidence, where the torch oracle's is infinite)."""
+    from ltcrender import render
 
-    Non-finite entries of the gradient it sends to the maps are zeroed: the oracle's table lookup
-    takes ``sqrt(1 - cos theta_v)``, whose derivative is infinite where a normal points exactly at
-    the camera (``recipe_render`` met one at step 1077, and the NaN it made reached every weight
-    and the pattern)."""
-    from ltcrender.torch_ltc import render_torch
-
-    if maps.requires_grad:
-        maps = maps.view_as(maps)  # an alias, so the hook sees this renderer's gradient alone
-        maps.register_hook(lambda g: torch.nan_to_num(g, nan=0.0, posinf=0.0, neginf=0.0))
-    return render_torch(maps, pattern, setup)
+    return render(maps, pattern, setup)
 
 
 def rendering_loss(pred: torch.Tensor, target: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup,
