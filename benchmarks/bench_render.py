@@ -9,7 +9,7 @@ at the exact peak of Eq. 4's weight; "paper": Eq. 4-5 with p5 on the average dir
 printed; "original": TPR-LTC of Heitz et al. 2016). Per
 material the relative RMSE is ``RMSE / mean(exact)`` over all pixels and channels; per pattern
 the mean, median and maximum over materials are reported.
-Exact renders are cached on disk (``--cache``), keyed by the exact kernel's source, the maps,
+Exact renders are cached on disk (``--cache``), keyed by the exact kernel's source and build options, the maps,
 the pattern, the geometry and the supersampling.
 
 (b) Speed: pyramid + forward + backward (``.backward()`` of a random linear functional of the
@@ -83,9 +83,11 @@ def _exact_source() -> str:
     of the old program under the new source's key."""
     from ltcrender import exact, runtime
 
+    defines = (("BRDF_VECTOR_WIDTH", str(exact.VECTOR_WIDTH)),)
     source = runtime.kernel_source(exact._KERNEL_FILE)
-    runtime.get_program(exact._KERNEL_FILE, "float", (("BRDF_VECTOR_WIDTH", str(exact.VECTOR_WIDTH)),))
-    return source
+    runtime.get_program(exact._KERNEL_FILE, "float", defines)
+    # with the build options: ltcrender/kernel_interface.py's numbers reach the kernel as -D defines
+    return source + "\n" + " ".join(runtime.build_options("float", defines))
 
 
 def exact_cached(svbrdf: torch.Tensor, pattern: torch.Tensor, cache: Path, setup=None,

@@ -20,11 +20,13 @@
 
 /* alpha = r^2 is clamped to ALPHA_MIN (r = 0.05): below it the lobe is narrower than any
  * fetch or sample can resolve and float precision degrades. */
-#define ALPHA_MIN ((real)2.5e-3)
+#ifndef ALPHA_MIN
+#error "ALPHA_MIN: passed by ltcrender/kernel_interface.py"
+#endif
 /* Cosines are clamped to COS_MIN so that grazing directions stay finite. */
 #define COS_MIN ((real)1e-4)
 
-inline real roughness_to_alpha(real r) { return fmax(r * r, ALPHA_MIN); }
+inline real roughness_to_alpha(real r) { return fmax(r * r, (real)ALPHA_MIN); }
 
 #define T real
 #define FN(name) name

@@ -24,28 +24,53 @@
 #include "pyramid.h"
 #include "brdf.h"
 
-#define FETCH_PAPER 0
-/* A corner replaces p5 (or an earlier corner) only if its weight is larger by this fraction:
- * when p5 is clamped onto a corner the two weights tie, and rounding must not decide. */
-#define FETCH_TIE ((real)1e-5)
-#define FETCH_ORIGINAL 1
-/* The paper's fetch with p5 from the exact peak of Eq. 4's weight on the light plane instead of
- * the average direction's intersection (ltc_shade_terms.h fetch_point). */
-#define FETCH_PEAK 2
-/* Floor of the peak's denominator: a plane facing away from +z puts its peak at infinity. */
-#define PEAK_EPS 1e-6
-/* Per pixel, the forward pass records what its backward needs:
- * (u, v, lod) of the specular and diffuse fetches, then the RGB factors multiplying them.
- * Stored as RECORD_STRIDE planes of batch * plane_pad reals (structure of arrays). */
-#define RECORD_STRIDE 12
+/* The host passes these (ltcrender/kernel_interface.py, the one definition of each):
+ * FETCH_PAPER, FETCH_ORIGINAL, FETCH_PEAK: the fetch strategies (fetch_mode; FETCH_PEAK is the
+ *   paper's fetch with p5 from the exact peak of Eq. 4's weight on the light plane instead of the
+ *   average direction's intersection, ltc_shade_terms.h fetch_point);
+ * FETCH_TIE: a corner replaces p5 (or an earlier corner) only if its weight is larger by this
+ *   fraction: when p5 is clamped onto a corner the two weights tie, and rounding must not decide;
+ * PEAK_EPS: the floor of the peak's denominator (a plane facing away from +z puts its peak at
+ *   infinity);
+ * SCENE_<FIELD>: the offsets of the scene vector's fields (load_scene);
+ * RECORD_STRIDE: per pixel, the forward pass records what its backward needs: (u, v, lod) of the
+ *   specular and diffuse fetches, then the RGB factors multiplying them; stored as RECORD_STRIDE
+ *   planes of batch * plane_pad reals (structure of arrays);
+ * FETCH_RECORD_STRIDE: below. */
+#ifndef FETCH_PAPER
+#error "FETCH_PAPER: passed by ltcrender/kernel_interface.py"
+#endif
+#ifndef FETCH_ORIGINAL
+#error "FETCH_ORIGINAL: passed by ltcrender/kernel_interface.py"
+#endif
+#ifndef FETCH_PEAK
+#error "FETCH_PEAK: passed by ltcrender/kernel_interface.py"
+#endif
+#ifndef FETCH_TIE
+#error "FETCH_TIE: passed by ltcrender/kernel_interface.py"
+#endif
+#ifndef PEAK_EPS
+#error "PEAK_EPS: passed by ltcrender/kernel_interface.py"
+#endif
+#ifndef RECORD_STRIDE
+#error "RECORD_STRIDE: passed by ltcrender/kernel_interface.py"
+#endif
+#ifndef FETCH_RECORD_STRIDE
+#error "FETCH_RECORD_STRIDE: passed by ltcrender/kernel_interface.py"
+#endif
+#if !defined(SCENE_CORNERS) || !defined(SCENE_CAMERA) || !defined(SCENE_S) || !defined(SCENE_INTENSITY) || \
+    !defined(SCENE_DELTA_A) || !defined(SCENE_DELTA_B) || !defined(SCENE_LOD_SCALE) || !defined(SCENE_BIAS_MAX) || \
+    !defined(SCENE_LOD_SCALE_DIFFUSE) || !defined(SCENE_LOD_SCALE_ROUGH)
+#error "SCENE_<FIELD>: passed by ltcrender/kernel_interface.py"
+#endif
 /* Where the maps' gradient is wanted, the forward also records the fetched colours and their
  * derivatives in u, v and lod (the same gathers; cheaper than fetching again in the backward):
  * for the specular then the diffuse fetch, T[3], dT/du[3], dT/dv[3], dT/dlod[3]; then whether
  * each fetch chose p5 (1) or a corner (0), so that the backward need not make the argmax again.
  * Each block of the forward's LANES pixels keeps its FETCH_RECORD_STRIDE x LANES values together
  * ([B * plane_pad / LANES, FETCH_RECORD_STRIDE, LANES]): one contiguous write per work-item,
- * which ran both passes faster here than planes (18 % for the backward). */
-#define FETCH_RECORD_STRIDE 26
+ * which ran both passes faster here than planes (18 % for the backward). FETCH_RECORD_STRIDE
+ * values per pixel. */
 
 #define T realv
 #define V3 realv3
@@ -68,16 +93,16 @@ inline Scene load_scene(__global const real *p)
 {
     Scene sc;
     for (int k = 0; k < 4; ++k)
-        sc.corners[k] = (real3)(p[3 * k], p[3 * k + 1], p[3 * k + 2]);
-    sc.camera = (real3)(p[12], p[13], p[14]);
-    sc.s = p[15];
-    sc.intensity = p[16];
-    sc.delta_a = p[17];
-    sc.delta_b = p[18];
-    sc.lod_scale = p[19];
-    sc.bias_max = p[20];
-    sc.lod_scale_diffuse = p[21];
-    sc.lod_scale_rough = p[22];
+        sc.corners[k] = (real3)(p[SCENE_CORNERS + 3 * k], p[SCENE_CORNERS + 3 * k + 1], p[SCENE_CORNERS + 3 * k + 2]);
+    sc.camera = (real3)(p[SCENE_CAMERA], p[SCENE_CAMERA + 1], p[SCENE_CAMERA + 2]);
+    sc.s = p[SCENE_S];
+    sc.intensity = p[SCENE_INTENSITY];
+    sc.delta_a = p[SCENE_DELTA_A];
+    sc.delta_b = p[SCENE_DELTA_B];
+    sc.lod_scale = p[SCENE_LOD_SCALE];
+    sc.bias_max = p[SCENE_BIAS_MAX];
+    sc.lod_scale_diffuse = p[SCENE_LOD_SCALE_DIFFUSE];
+    sc.lod_scale_rough = p[SCENE_LOD_SCALE_ROUGH];
     return sc;
 }
 

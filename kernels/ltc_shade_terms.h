@@ -118,7 +118,7 @@ inline void FN(fetch_point_state)(const V3 *q, int mode, int n_levels, int texel
     M chose_p5 = (M)-1; /* true */
     for (int k = 0; k < 4; ++k) {
         T w = FN(fetch_weight)(q[k], np);
-        M larger = w > best * ((real)1 + FETCH_TIE);
+        M larger = w > best * ((real)1 + (real)FETCH_TIE);
         best = larger ? w : best;
         u = larger ? (T)(k == 1 || k == 2) : u;
         v = larger ? (T)(k >= 2) : v;

@@ -23,8 +23,8 @@ typedef uint8 shufv;
  * does). Sums of eighths: exact in any order. */
 inline real tap_norm(int o, int size)
 {
-    return (real)1 - (o == 0 ? (real)0.125 : (real)0) - (2 * o + 1 >= size ? (real)0.375 : (real)0) -
-           (2 * o + 2 >= size ? (real)0.125 : (real)0);
+    return (real)1 - (o == 0 ? (real)PYRAMID_TAP_OUTER : (real)0) -
+           (2 * o + 1 >= size ? (real)PYRAMID_TAP_INNER : (real)0) - (2 * o + 2 >= size ? (real)PYRAMID_TAP_OUTER : (real)0);
 }
 
 /* Output j of a row of level k+1 from the four rows s[0..3] of level k (null where outside). */

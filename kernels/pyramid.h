@@ -22,8 +22,15 @@ inline Level get_level(__global const int *levels, int k)
     return l;
 }
 
-/* Weight of tap t (0..3) of the decimation filter. */
-inline real pyramid_tap(int t) { return (t == 0 || t == 3) ? (real)0.125 : (real)0.375; }
+#ifndef PYRAMID_TAP_OUTER
+#error "PYRAMID_TAP_OUTER: passed by ltcrender/kernel_interface.py"
+#endif
+#ifndef PYRAMID_TAP_INNER
+#error "PYRAMID_TAP_INNER: passed by ltcrender/kernel_interface.py"
+#endif
+
+/* Weight of tap t (0..3) of the decimation filter (symmetric: outer, inner, inner, outer). */
+inline real pyramid_tap(int t) { return (t == 0 || t == 3) ? (real)PYRAMID_TAP_OUTER : (real)PYRAMID_TAP_INNER; }
 
 /* (width, height, offset) of level k (per lane for the vector version). */
 inline void level_of(__global const int *levels, int k, int *width, int *height, int *offset)

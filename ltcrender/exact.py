@@ -39,8 +39,8 @@ import torch
 from . import runtime
 from .checks import as_numpy, check_pattern, check_svbrdf
 from .geometry import CaptureSetup
+from .kernel_interface import ALPHA_MIN
 
-ALPHA_MIN = 2.5e-3  # kernels/brdf.h
 AUTO_SUPERSAMPLE_MAX = 8
 AUTO_SPACING_FRACTION = 1.0 / 3.0  # sub-sample spacing / lobe width
 SUPERSAMPLE_MAX = 64

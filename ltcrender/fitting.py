@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import runtime
+from .kernel_interface import ALPHA_MIN
 
 MASKINGS = {"height-correlated": 0, "uncorrelated": 1, "schlick-ggx": 2}
 BRDF_NAME = "cook-torrance-ggx-schlick"
@@ -36,7 +37,6 @@ NM_STEP, NM_STEP_FIRST_ROW = 0.05, 0.2
 FIT_TOLERANCE = 1e-4  # relative spread of the simplex's errors at convergence
 MAX_ITERATIONS = 200
 ROW_STRIDE = 8  # see row_schedule
-ALPHA_MIN = 2.5e-3  # kernels/brdf.h
 MOMENT_SAMPLES = 64  # per axis, for norm, fresnel and the average direction
 VECTOR_WIDTH = 8  # samples per work-item in the error kernels  # per axis, for norm, fresnel and the average direction
 

@@ -32,11 +32,9 @@ import numpy as np
 
 from . import runtime
 from .geometry import CaptureSetup
+from .kernel_interface import FETCH_RECORD_STRIDE, FETCHES, RECORD_STRIDE, pack_scene
 from .tables import LTCTable
 
-FETCHES = {"paper": 0, "original": 1, "peak": 2}
-RECORD_STRIDE = 12  # kernels/ltc_render.cl
-FETCH_RECORD_STRIDE = 26  # kernels/ltc_render.cl, per pixel where maps_grad
 # Pixels per work-item of the forward kernel and of the backward's steps, one per SIMD lane
 # (BRDF_VECTOR_WIDTH of kernels/ltc_render.cl), per precision: 16 floats fill the AVX-512
 # registers PoCL targets here (a little faster than 8); the double build (tests) keeps 8.
@@ -48,7 +46,6 @@ LANES = {"float": 16, "double": 8}
 MAPS_LANES = 8
 # The forward kernel's work-group size (global sizes are padded to a multiple of it).
 RENDER_LOCAL_SIZE = 32
-SCENE_STRIDE = 23
 # Eq. 6's constants: Delta = sigmoid(2 (a cos theta + b)). benchmarks/calibrate_ltc.py finds the
 # objective shallow in (a, b) on its training materials (16 at 128 x 128: best a = 4, b = -1,
 # 1.48 % vs 1.69 % here; 10 at 64 x 64: a = 6, b = -2), while both darken bumpy rough metals of the
@@ -125,11 +122,12 @@ def pyramid_size(layout: np.ndarray) -> int:
 
 
 def scene_params(setup: CaptureSetup, opts: LTCOptions) -> np.ndarray:
-    p = np.concatenate([setup.light_corners().reshape(-1), setup.camera_position(),
-                        [setup.s, setup.intensity, opts.delta_a, opts.delta_b, opts.lod_scale, opts.bias_max,
-                        opts.lod_scale_diffuse, opts.lod_scale_rough]])
-    assert p.size == SCENE_STRIDE
-    return p
+    """The scene vector ``[SCENE_STRIDE]`` of ``kernels/ltc_render.cl`` load_scene, packed by field
+    name (kernel_interface.SCENE_FIELDS)."""
+    return pack_scene({"corners": setup.light_corners(), "camera": setup.camera_position(), "s": setup.s,
+                       "intensity": setup.intensity, "delta_a": opts.delta_a, "delta_b": opts.delta_b,
+                       "lod_scale": opts.lod_scale, "bias_max": opts.bias_max,
+                       "lod_scale_diffuse": opts.lod_scale_diffuse, "lod_scale_rough": opts.lod_scale_rough})
 
 
 @functools.cache

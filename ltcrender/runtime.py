@@ -21,6 +21,8 @@ import numpy as np
 
 from svbrdf_base.errors import DeviceError
 
+from . import kernel_interface
+
 DEVICE_ENV = "LTCRENDER_DEVICE"
 INSTALL_HINT = (
     "no OpenCL platform found; install one: `apt-get install pocl-opencl-icd` (Debian/Ubuntu) "
@@ -135,9 +137,25 @@ def kernel_source(name: str) -> str:
 
 
 def get_program(name: str, precision: str = "float", defines: tuple[tuple[str, str], ...] = ()):
-    """Build ``kernels/<name>`` once per (name, precision, defines) and cache it."""
+    """Build ``kernels/<name>`` once per (name, precision, defines) and cache it. Every build also
+    gets :func:`build_options`: the precision and the host-kernel interface's defines."""
     with _QUEUE_LOCK:  # built once even when threads race to it
         return _build_program(name, precision, defines)
+
+
+def build_options(precision: str, defines: tuple[tuple[str, str], ...] = (),
+                  interface: tuple[tuple[str, str], ...] | None = None) -> list[str]:
+    """The compiler options of a build: the OpenCL version, the precision, the defines of
+    ``kernel_interface`` (``interface``, all of them when None; the kernels refuse to build
+    without those they use) and the caller's ``defines``."""
+    interface = kernel_interface.defines() if interface is None else interface
+    clash = {k for k, _ in interface} & {k for k, _ in defines}
+    if clash:
+        raise ValueError(f"defines {sorted(clash)} belong to ltcrender/kernel_interface.py")
+    options = ["-cl-std=CL1.2"]
+    if precision == "double":
+        options.append("-DREAL_IS_DOUBLE=1")
+    return options + [f"-D{k}={v}" for k, v in (*interface, *defines)]
 
 
 @functools.cache
@@ -148,10 +166,7 @@ def _build_program(name: str, precision: str, defines: tuple[tuple[str, str], ..
     rt = get_runtime()
     if precision == "double" and not rt.has_double:
         raise DeviceError(f"{rt.description} has no double precision (cl_khr_fp64)")
-    options = ["-cl-std=CL1.2"]
-    if precision == "double":
-        options.append("-DREAL_IS_DOUBLE=1")
-    options += [f"-D{k}={v}" for k, v in defines]
+    options = build_options(precision, defines)
     source = kernel_source(name)
     try:
         return cl.Program(rt.context, source).build(options=options)

@@ -4,6 +4,12 @@ This is the oracle the OpenCL forward and backward are tested against, and the b
 benchmark compares with: what a user would otherwise write. It follows the kernels step by step
 (same frames, table lookup, horizon clipping, fetch strategy, pyramid and trilinear fetch), so the
 two agree to float rounding; the maths is only shared through the formulas, not the code.
+
+It reads the capture geometry from :class:`CaptureSetup` itself, not from the scene vector the
+kernels get (``ltc.scene_params``): that packing is part of what it checks. The plain constants
+(the pyramid's taps, ``FETCH_TIE``, ``PEAK_EPS``, the fetch modes) come from
+``ltcrender.kernel_interface``, the one definition the kernels are built with: a copy here would
+only test that two literals are equal, while the oracle is there to check the maths.
 """
 
 from __future__ import annotations
@@ -13,12 +19,9 @@ import math
 import torch
 
 from .geometry import CaptureSetup
-from .ltc import FETCHES, LTCOptions, pyramid_layout
+from .kernel_interface import FETCH_TIE, FETCHES, PEAK_EPS, PYRAMID_TAPS
+from .ltc import LTCOptions, pyramid_layout
 from .tables import TABLE_STRIDE, LTCTable
-
-PYRAMID_TAPS = (0.125, 0.375, 0.375, 0.125)  # kernels/pyramid.h
-FETCH_TIE = 1e-5  # kernels/ltc_render.cl
-PEAK_EPS = 1e-6  # kernels/ltc_render.cl
 
 
 def _down_matrix(size: int, out: int, dtype) -> torch.Tensor:
@@ -152,7 +155,7 @@ def _fetch_point(q: torch.Tensor, mode: int, n_levels: int, texels: int,
 
     best = weight(p5)
     choice = torch.zeros(len(q), dtype=torch.long)
-    for k in range(4):  # a corner wins only by more than FETCH_TIE (kernels/ltc_render.cl)
+    for k in range(4):  # a corner wins only by more than FETCH_TIE (kernels/ltc_shade_terms.h)
         w = weight(q[:, k])
         better = w > best * (1 + FETCH_TIE)
         best = torch.where(better, w, best)

@@ -18,8 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .kernel_interface import ALPHA_MIN
+
 MASKINGS = ("height-correlated", "uncorrelated", "schlick-ggx")
-ALPHA_MIN = 2.5e-3  # kernels/brdf.h
 
 
 def ggx_spec_cos(v: np.ndarray, l: np.ndarray, alpha, masking: str = "height-correlated", f0=None):
