@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
 from cli.common import Parser, Progress, positive_int, run
@@ -11,6 +12,7 @@ EXAMPLE = """example:
   svbrdf-train --out runs/try --steps 200 --size 64 --batch 4
   svbrdf-train --out runs/try --resume            # continue from runs/try/checkpoint.pt
   torchrun --nproc-per-node 2 -m cli.svbrdf_train --out runs/ddp --steps 100
+  svbrdf-train --config configs/paper.toml --device cuda --out runs/paper
   svbrdf-train --print-config > my.toml
 """
 
@@ -26,6 +28,8 @@ def build_parser() -> Parser:
     p.add_argument("--batch", type=positive_int, help="global batch size")
     p.add_argument("--pattern", help="learned | constant | linear | step | point | picked:PATH")
     p.add_argument("--seed", type=int, help="random seed")
+    p.add_argument("--device", help="auto | cpu | cuda | cuda:N: where the network, critic, losses and pattern "
+                   "live (auto: CUDA if available; under torchrun cuda is the rank's LOCAL_RANK GPU)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt if present")
     return p
 
@@ -37,14 +41,17 @@ def main(argv: list[str] | None = None) -> int:
         from reconstruct import training
 
         overrides = {"out": args.out, "steps": args.steps, "size": args.size, "batch": args.batch,
-                     "pattern": args.pattern, "seed": args.seed}
+                     "pattern": args.pattern, "seed": args.seed, "device": args.device}
         config = training.load_config(args.config, overrides)
         if args.print_config:
             sys.stdout.write(config.to_toml())
             return 0
         bar = Progress("training", config.steps, "steps", every=30.0)
+        quiet = int(os.environ.get("RANK", "0")) != 0  # under torchrun rank 0 alone reports
 
         def progress(step: int, total: int, row: dict) -> None:
+            if quiet:
+                return
             bar.update(step)
             if "validation" in row:
                 v = row["validation"]

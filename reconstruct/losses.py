@@ -92,17 +92,21 @@ def render_for_loss(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSet
 
 
 def rendering_loss(pred: torch.Tensor, target: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup,
-                   input_scale: float = DEFAULT_INPUT_SCALE) -> torch.Tensor:
+                   input_scale: float = DEFAULT_INPUT_SCALE, staging=None) -> torch.Tensor:
     """Mean absolute difference of ``transform_input`` of the predicted and the true maps rendered
     under ``pattern`` (module docstring). The pattern is held fixed (detached): this term trains the
-    network to explain its input, not the pattern to make that easy."""
+    network to explain its input, not the pattern to make that easy. ``staging`` (a
+    ``reconstruct.staging.Staging``) moves device tensors to the renderer's host and the loss back."""
     if pred.shape != target.shape:
         raise ValueError(f"pred {tuple(pred.shape)} and target {tuple(target.shape)} differ in shape")
     pattern = pattern.detach()
+    if staging is not None:
+        pred, target, pattern = staging.to_host(pred), staging.to_host(target), staging.to_host(pattern)
     with torch.no_grad():
         reference = transform_input(render_for_loss(target, pattern, setup), input_scale)
     image = transform_input(render_for_loss(pred, pattern, setup), input_scale)
-    return (image - reference).abs().mean()
+    loss = (image - reference).abs().mean()
+    return loss if staging is None else staging.to_device(loss)
 
 
 def map_l1(pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:

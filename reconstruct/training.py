@@ -15,11 +15,28 @@ takes minutes; validation stays eager); ``data_workers = N`` makes the next batc
 N worker processes while the current step runs. A batch is the pure function
 :func:`batch_materials` of (config, step, rank), so the worker path gives bitwise the batches of
 the in-process one and a resumed run stays exact.
+
+Devices: ``device = "auto" | "cpu" | "cuda" | "cuda:N"`` places the network, the critic, the
+losses and the pattern's logits (``auto``: CUDA where available, else the CPU; under torchrun plain
+``cuda`` is the rank's ``LOCAL_RANK`` GPU). The materials are made on the host and the OpenCL
+renderer runs on the host (PoCL, or the device ``LTCRENDER_DEVICE`` picks); ``reconstruct.staging``
+moves the maps and pattern to it and the image back, once each way per step, counted as
+``"staging"`` in :func:`timing_split`. On the CPU nothing is copied: ``device = "cpu"`` is bitwise
+the run it was before devices existed. Checkpoints hold CPU tensors and load on any device; a
+resume is exact on the device that wrote the checkpoint (another device's arithmetic differs in
+the last bits). Distributed runs use NCCL on CUDA and gloo on the CPU.
+
+``amp = true`` runs the reconstruction network's forward passes under bf16 autocast on CUDA; its
+prediction is cast back to float32 before the losses, and the critic, the losses, the renderer and
+the pattern's logits stay float32. On the CPU ``amp`` is refused (an InputError): no gain there has
+been measured. Off by default.
 """
 
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
+import copy
 import csv
 import dataclasses
 import math
@@ -43,6 +60,7 @@ from . import losses, patterns, procedural
 from .metrics import map_rmse
 from .model import CHECKPOINT_FORMAT, ReconstructionModel, safe_load, safe_save
 from .network import DEFAULT_NET_CONFIG, PatchCritic, SVBRDFNet
+from .staging import Staging, check_device_name, resolve_device
 
 CSV_FIELDS = ("step", "loss", "pixel", "adversarial", "critic", "seconds")
 VALIDATION_FIELDS = ("step", "normal", "diffuse", "roughness", "specular", "average")
@@ -54,11 +72,13 @@ LR_SCHEDULES = ("constant", "cosine")
 def lr_factor(config: TrainConfig, step: int) -> float:
     """Multiplier of every base learning rate for the step that follows ``step`` steps: 1, or
     with ``lr_schedule = "cosine"`` a half cosine from 1 at ``lr_decay_from`` to 0 at ``steps``
-    (a function of the step alone, so a resumed run follows the same schedule)."""
+    (a function of the step alone, so a resumed run follows the same schedule). With ``lr_min`` > 0
+    the cosine ends at ``lr_min / lr`` instead of 0 (NAFNet's ``eta_min``), for every learning rate."""
     if config.lr_schedule == "constant" or step < config.lr_decay_from:
         return 1.0
     t = min(1.0, (step - config.lr_decay_from) / (config.steps - config.lr_decay_from))
-    return 0.5 * (1.0 + math.cos(math.pi * t))
+    floor = config.lr_min / config.lr
+    return floor + (1.0 - floor) * (0.5 * (1.0 + math.cos(math.pi * t)))
 
 
 @dataclass
@@ -84,6 +104,7 @@ class TrainConfig:
     critic_lr: float = 1e-4
     lr_schedule: str = "constant"  # or "cosine": every learning rate decays to 0 at `steps` ...
     lr_decay_from: int = 0  # ... along a half cosine starting at this step
+    lr_min: float = 0.0  # the network's learning rate at the cosine's end (the others scale alike)
     pixel_weight: float = losses.PIXEL_WEIGHT
     adversarial_weight: float = losses.ADVERSARIAL_WEIGHT
     normal_loss: str = "l1"  # or "l2" (losses.NORMAL_L2_WEIGHT * squared error of the normal map)
@@ -105,6 +126,8 @@ class TrainConfig:
     channels_last: bool = False  # NHWC memory for the network (module docstring)
     compile: bool = False  # torch.compile the network's training forward
     data_workers: int = 0  # processes making the next batches' materials (0: in the training process)
+    device: str = "auto"  # auto | cpu | cuda | cuda:N (module docstring)
+    amp: bool = False  # bf16 autocast of the network's forward, CUDA only (module docstring)
     network: dict = field(default_factory=lambda: dict(DEFAULT_NET_CONFIG))
     setup: dict = field(default_factory=lambda: CaptureSetup().to_dict())
 
@@ -131,6 +154,9 @@ class TrainConfig:
                              f"got {self.families!r}")
         if not (isinstance(self.data_workers, int) and self.data_workers >= 0):
             raise InputError(f"config: data_workers must be an integer >= 0, got {self.data_workers!r}")
+        check_device_name(self.device)
+        if not 0 <= self.lr_min < self.lr:
+            raise InputError(f"config: lr_min must be in [0, lr), got {self.lr_min!r}")
         if not self.render_loss_weight >= 0:
             raise InputError(f"config: render_loss_weight must be >= 0, got {self.render_loss_weight!r}")
         if self.render_loss_weight and self.pattern == "point":
@@ -332,14 +358,20 @@ class Trainer:
             raise InputError(f"config: batch {config.batch} is not divisible by the {self.world} ranks")
         self.out = Path(config.out)
         self.setup = config.capture_setup()
-        torch.manual_seed(config.seed)  # initial weights: the same on every rank
+        self.device = resolve_device(config.device, int(os.environ.get("LOCAL_RANK", "0")))
+        if config.amp and self.device.type != "cuda":
+            raise InputError(f"config: amp (bf16 autocast) needs a CUDA device, this run is on {self.device}")
+        if self.device.type == "cuda":
+            torch.cuda.set_device(self.device)
+        self.staging = Staging(self.device)
+        torch.manual_seed(config.seed)  # initial weights: the same on every rank (drawn on the CPU)
         self.net = SVBRDFNet(**config.network)
         self.memory_format = torch.channels_last if config.channels_last else torch.contiguous_format
-        self.net.to(memory_format=self.memory_format)
-        self.critic = PatchCritic() if config.critic and config.adversarial_weight > 0 else None
+        self.net.to(device=self.device, memory_format=self.memory_format)
+        self.critic = PatchCritic().to(self.device) if config.critic and config.adversarial_weight > 0 else None
         self.learned = config.pattern == "learned"
         self.pattern_module = (PatternParameter(config.pattern_size, config.pattern_parametrization,
-                                                config.pattern_grid) if self.learned else None)
+                                                config.pattern_grid).to(self.device) if self.learned else None)
         if config.pattern.startswith("picked:"):
             self.fixed = patterns.read_pattern(config.pattern.split(":", 1)[1], config.pattern_size)
         elif not self.learned:
@@ -348,9 +380,10 @@ class Trainer:
         if self.world > 1:
             from torch.nn.parallel import DistributedDataParallel as DDP
 
-            self.net_ddp = DDP(self.net)
-            self.critic_ddp = DDP(self.critic) if self.critic else None
-            self.pattern_ddp = DDP(self.pattern_module) if self.learned else None
+            ids = [self.device.index] if self.device.type == "cuda" else None
+            self.net_ddp = DDP(self.net, device_ids=ids)
+            self.critic_ddp = DDP(self.critic, device_ids=ids) if self.critic else None
+            self.pattern_ddp = DDP(self.pattern_module, device_ids=ids) if self.learned else None
         self.net_train = torch.compile(self.net_ddp) if config.compile else self.net_ddp
         self.prefetcher = None
         self.opt_net = torch.optim.Adam(self.net.parameters(), lr=config.lr, betas=(0.9, 0.9))
@@ -359,7 +392,7 @@ class Trainer:
         self.opt_critic = (torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr, betas=(0.5, 0.9))
                            if self.critic else None)
         self.step = 0
-        self.timing = {"data": 0.0, "render": 0.0, "network": 0.0, "critic": 0.0}
+        self.timing = {"data": 0.0, "render": 0.0, "staging": 0.0, "network": 0.0, "critic": 0.0}
         self.val_images = None
         self.writer = None
 
@@ -368,8 +401,9 @@ class Trainer:
         return self.pattern_ddp() if self.learned else self.fixed
 
     def current_pattern(self) -> torch.Tensor:
+        """The pattern now, a CPU tensor whatever the device."""
         with torch.no_grad():
-            return self.pattern_module().detach().clone() if self.learned else self.fixed.clone()
+            return self.pattern_module().detach().cpu().clone() if self.learned else self.fixed.clone()
 
     def batch_materials(self, step: int) -> torch.Tensor:
         c = self.config
@@ -400,7 +434,15 @@ class Trainer:
             intensity=float(s.intensity * max(0.2, 1 + rng.normal(0, c.perturb_intensity))))
 
     def render(self, maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
-        return patterns.render_under(maps, pattern, setup, self.config.pattern)
+        """The capture of host ``maps`` under ``pattern`` (on the device or the host), on the host:
+        the pattern crosses to the renderer through ``self.staging`` (a no-op on the CPU)."""
+        return patterns.render_under(maps, self.staging.to_host(pattern), setup, self.config.pattern)
+
+    def autocast(self):
+        """bf16 autocast around the network's forward when ``amp`` is on (CUDA only), else nothing."""
+        if not self.config.amp:
+            return contextlib.nullcontext()
+        return torch.autocast(device_type="cuda", dtype=torch.bfloat16)
 
     def add_noise(self, image: torch.Tensor, step: int) -> torch.Tensor:
         if not self.config.noise:
@@ -421,23 +463,30 @@ class Trainer:
         step = self.step
         t0 = time.perf_counter()
         self.set_learning_rates(step)
-        maps = self.batch_materials(step)
+        host_maps = self.batch_materials(step)
         t1 = time.perf_counter()
+        staged = self.staging.seconds
         pattern = self.pattern()
-        image = self.add_noise(self.render(maps, pattern, self.step_setup(step)), step)
+        # noise on the host, so that the image crosses to the device once
+        image = self.staging.to_device(self.add_noise(self.render(host_maps, pattern, self.step_setup(step)), step))
+        maps = self.staging.to_device(host_maps)
         t2 = time.perf_counter()
+        staged_render = self.staging.seconds - staged
         logs = {"critic": 0.0}
         if self.critic is not None:
-            with torch.no_grad():
-                fake = self.net(image.detach())
-            g = torch.Generator().manual_seed(hash((c.seed, step, self.rank, 3)) & 0x7FFFFFFF)
+            with torch.no_grad(), self.autocast():
+                fake = self.net(image.detach()).float()
+            g = torch.Generator(device=self.device).manual_seed(hash((c.seed, step, self.rank, 3)) & 0x7FFFFFFF)
             loss_c = losses.critic_loss(self.critic_ddp, image.detach(), maps, fake, generator=g)
             self.opt_critic.zero_grad(set_to_none=True)
             loss_c.backward()
             self.opt_critic.step()
             logs["critic"] = loss_c.item()
         t3 = time.perf_counter()
-        pred = self.net_train(self.net_input(image))
+        staged = self.staging.seconds
+        with self.autocast():
+            pred = self.net_train(self.net_input(image))
+        pred = pred.float()  # the losses in float32 (a no-op without amp)
         if self.critic is not None:
             for p in self.critic.parameters():
                 p.requires_grad_(False)
@@ -445,7 +494,8 @@ class Trainer:
                                              c.adversarial_weight if self.critic is not None else 0.0,
                                              c.normal_loss, c.loss_balance)
         if c.render_loss_weight:
-            rendering = losses.rendering_loss(pred, maps, pattern, self.step_setup(step), self.net.input_scale)
+            rendering = losses.rendering_loss(pred, host_maps, pattern, self.step_setup(step), self.net.input_scale,
+                                              staging=self.staging)
             total = total + c.render_loss_weight * rendering
             terms["render"] = rendering.item()
             terms["total"] = total.item()
@@ -460,10 +510,12 @@ class Trainer:
         if self.opt_pattern:
             self.opt_pattern.step()
         t4 = time.perf_counter()
+        staged_network = self.staging.seconds - staged  # the gradients' way back, and the rendering loss's
         self.timing["data"] += t1 - t0
-        self.timing["render"] += t2 - t1
+        self.timing["render"] += t2 - t1 - staged_render
+        self.timing["staging"] += staged_render + staged_network
         self.timing["critic"] += t3 - t2
-        self.timing["network"] += t4 - t3
+        self.timing["network"] += t4 - t3 - staged_network
         self.step += 1
         return {"step": self.step, "loss": terms["total"], "pixel": terms["pixel"],
                 "adversarial": terms.get("adversarial", 0.0), "critic": logs["critic"],
@@ -477,13 +529,17 @@ class Trainer:
             seeds = procedural.test_seeds(c.val_count)
             self.val_maps = procedural.generate_batch(seeds, c.size)
         image = self.render(self.val_maps, self.current_pattern(), self.setup)
-        pred = torch.cat([self.net(self.net_input(image[i:i + 8])) for i in range(0, len(image), 8)])
+        preds = []
+        for i in range(0, len(image), 8):
+            with self.autocast():
+                preds.append(self.net(self.net_input(self.staging.to_device(image[i:i + 8]))).float().cpu())
         self.val_images = image
-        return map_rmse(pred, self.val_maps)
+        return map_rmse(torch.cat(preds), self.val_maps)
 
     # ----------------------------------------------------------------- checkpoints
     def state(self) -> dict:
-        return {
+        """Everything a resume needs, as CPU tensors (so the file loads on any device)."""
+        return _on_cpu({
             "format": CHECKPOINT_FORMAT, "step": self.step, "config": dataclasses.asdict(self.config),
             "net_config": self.net.config(), "net": self.net.state_dict(), "opt_net": self.opt_net.state_dict(),
             "critic": self.critic.state_dict() if self.critic else {},
@@ -491,7 +547,7 @@ class Trainer:
             "pattern_logits": self.pattern_module.logits.detach().clone() if self.learned else torch.empty(0),
             "opt_pattern": self.opt_pattern.state_dict() if self.opt_pattern else {},
             "pattern": self.current_pattern(), "setup": self.setup.to_dict(),
-        }
+        })
 
     def save_checkpoint(self) -> None:
         if self.rank != 0:
@@ -509,7 +565,8 @@ class Trainer:
 
     def export_model(self, path: str | os.PathLike) -> None:
         info = {"steps": self.step, "pattern_kind": self.config.pattern, "size": self.config.size}
-        ReconstructionModel(self.net, self.current_pattern(), self.setup, info).save(path)
+        net = self.net if self.device.type == "cpu" else copy.deepcopy(self.net).cpu()
+        ReconstructionModel(net, self.current_pattern(), self.setup, info).save(path)
         self.net.train()
 
     def load_checkpoint(self, path: str | os.PathLike) -> None:
@@ -528,6 +585,22 @@ class Trainer:
         except (KeyError, RuntimeError, ValueError, TypeError) as exc:
             detail = str(exc).strip().splitlines()[0][:160]
             raise InputError(f"{path}: checkpoint does not match this configuration ({detail})") from None
+
+
+def _on_cpu(value):
+    """``value`` with every tensor in it (nested dicts, lists, tuples) moved to the CPU."""
+    if isinstance(value, torch.Tensor):
+        return value.detach().cpu()
+    if isinstance(value, dict):
+        return {k: _on_cpu(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return type(value)(_on_cpu(v) for v in value)
+    return value
+
+
+def process_group_backend(device: torch.device) -> str:
+    """The torch.distributed backend of a run on ``device``: NCCL on CUDA, gloo on the CPU."""
+    return "nccl" if device.type == "cuda" else "gloo"
 
 
 class _StripSource:
@@ -559,7 +632,8 @@ def train(config: TrainConfig, resume: bool = False,
     if config.threads:
         torch.set_num_threads(config.threads)
     if "WORLD_SIZE" in os.environ and int(os.environ["WORLD_SIZE"]) > 1 and not dist.is_initialized():
-        dist.init_process_group("gloo")
+        device = resolve_device(config.device, int(os.environ.get("LOCAL_RANK", "0")))
+        dist.init_process_group(process_group_backend(device))
     trainer = Trainer(config)
     out = trainer.out
     if trainer.rank == 0:
@@ -631,9 +705,11 @@ def _loop(trainer: Trainer, config: TrainConfig, log_path: Path, val_path: Path,
 
 
 def timing_split(trainer: Trainer) -> dict[str, float]:
-    """Seconds per step spent in data, renderer, network and critic so far."""
+    """Seconds per step spent so far in data, renderer, staging (host <-> device copies; 0 on the
+    CPU), network and critic."""
     steps = max(trainer.step, 1)
     return {k: v / steps for k, v in trainer.timing.items()}
 
 
-__all__ = ["TrainConfig", "load_config", "train", "Trainer", "timing_split", "batch_materials", "BatchPrefetcher"]
+__all__ = ["TrainConfig", "load_config", "train", "Trainer", "timing_split", "batch_materials", "BatchPrefetcher",
+           "process_group_backend"]

@@ -47,7 +47,9 @@ def test_a_few_steps_write_everything_and_learn_the_pattern(tmp_path):
     assert pred.shape == (2, 10, 16, 16)
     assert torch.allclose(pred[:, 0:3].norm(dim=1), torch.ones(2, 16, 16), atol=1e-4)
     assert model.setup.same_geometry(trainer.setup)
-    assert set(training.timing_split(trainer)) == {"data", "render", "network", "critic"}
+    split = training.timing_split(trainer)
+    assert set(split) == {"data", "render", "staging", "network", "critic"}
+    assert split["staging"] == 0.0  # on the CPU nothing is copied
 
 
 def read_csv(path: Path) -> list[list[str]]:
