@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import socket
 import subprocess
 import sys
@@ -19,7 +20,8 @@ config = training.load_config(None, {{"out": {out!r}, "steps": 3, "size": 16, "b
     "network": {{"width": 4, "enc_blocks": [1], "middle_blocks": 1, "dec_blocks": [1]}}}})
 trainer = training.train(config)
 torch.save({{"net": trainer.net.state_dict(), "pattern": trainer.current_pattern(),
-            "critic": trainer.critic.state_dict()}}, f"{out}/rank{{dist.get_rank()}}.pt")
+            "critic": trainer.critic.state_dict(), "backend": dist.get_backend(),
+            "device": str(trainer.device)}}, f"{out}/rank{{dist.get_rank()}}.pt")
 dist.destroy_process_group()
 """
 
@@ -46,3 +48,8 @@ def test_two_ranks_stay_identical(tmp_path):
             assert torch.equal(a[part][key], b[part][key]), f"{part}.{key} differs between ranks"
     # the two ranks saw different materials: the per-rank batch is half the global one
     assert (tmp_path / "checkpoint.pt").is_file()
+    # the backend follows the device (gloo on the CPU), and rank 0 alone writes the logs: one row a step
+    assert a["backend"] == b["backend"] == "gloo" and a["device"] == b["device"] == "cpu"
+    for name, steps in (("log.csv", ["1", "2", "3"]), ("validation.csv", ["3"])):
+        with open(tmp_path / name, newline="") as f:
+            assert [r[0] for r in list(csv.reader(f))[1:]] == steps, name
