@@ -1,13 +1,16 @@
 /* LTC table lookup, as ltcrender/tables.py LTCTable.lookup does it: bilinear on the grid
  * corners in (r, u = sqrt(1 - cos theta_v)), clamped, on each stored entry. A table is
- * [N * N, 6] reals, row-major in (r, u): m_inv 00, 02, 20, 22 (m_inv 11 = 1), norm, fresnel.
+ * [N * N, TABLE_STRIDE] reals, row-major in (r, u): m_inv 00, 02, 20, 22 (m_inv 11 = 1), norm, fresnel.
  * The interpolation is ltc_table_terms.h, for one lookup (ltc_lookup) or, where
  * BRDF_VECTOR_WIDTH is set, one per SIMD lane (ltc_lookup_entries_v). */
 #ifndef LTC_TABLE_H
 #define LTC_TABLE_H
 #include "vec3.h"
 
-#define TABLE_STRIDE 6
+/* TABLE_STRIDE (6): the reals per table entry */
+#ifndef TABLE_STRIDE
+#error "TABLE_STRIDE: passed by ltcrender/kernel_interface.py"
+#endif
 /* The smallest sqrt(1 - cos theta) the lookup's derivative in cos theta uses (ltc_table_terms.h
  * ltc_lookup_entries_d): below it, within 0.081 degrees of normal incidence, d/d cos is that at
  * sqrt(1 - cos) = LTC_U_MIN, at most (N - 1) / (2 LTC_U_MIN) times the cell's slope in u. */

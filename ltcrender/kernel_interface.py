@@ -32,6 +32,9 @@ SCENE_STRIDE = sum(size for _, size in SCENE_FIELDS)
 
 # kernels/ltc_render.cl's fetch strategies (the kernel argument fetch_mode; LTCOptions.fetch).
 FETCHES: dict[str, int] = {"paper": 0, "original": 1, "peak": 2}
+# The kernels pack an LTC table as [N * N, TABLE_STRIDE]: m_inv 00, 02, 20, 22, norm, fresnel
+# (ltcrender/tables.py LTCTable.packed, kernels/ltc_table.h).
+TABLE_STRIDE = 6
 # Reals per pixel the forward records for the backward to the pattern: (u, v, lod) of the
 # specular and diffuse fetches, then the RGB factors multiplying them.
 RECORD_STRIDE = 12
@@ -61,10 +64,10 @@ def defines() -> tuple[tuple[str, str], ...]:
     assert PYRAMID_TAPS == PYRAMID_TAPS[::-1], "the pyramid's filter is symmetric (kernels/pyramid.h)"
     out = [(f"SCENE_{name.upper()}", _literal(offset)) for name, offset in SCENE_OFFSETS.items()]
     out += [(f"FETCH_{name.upper()}", _literal(mode)) for name, mode in FETCHES.items()]
-    out += [("RECORD_STRIDE", _literal(RECORD_STRIDE)), ("FETCH_RECORD_STRIDE", _literal(FETCH_RECORD_STRIDE)),
-            ("ALPHA_MIN", _literal(ALPHA_MIN)), ("PYRAMID_TAP_OUTER", _literal(PYRAMID_TAPS[0])),
-            ("PYRAMID_TAP_INNER", _literal(PYRAMID_TAPS[1])), ("FETCH_TIE", _literal(FETCH_TIE)),
-            ("PEAK_EPS", _literal(PEAK_EPS))]
+    plain = {"TABLE_STRIDE": TABLE_STRIDE, "RECORD_STRIDE": RECORD_STRIDE, "FETCH_RECORD_STRIDE": FETCH_RECORD_STRIDE,
+             "ALPHA_MIN": ALPHA_MIN, "PYRAMID_TAP_OUTER": PYRAMID_TAPS[0], "PYRAMID_TAP_INNER": PYRAMID_TAPS[1],
+             "FETCH_TIE": FETCH_TIE, "PEAK_EPS": PEAK_EPS}
+    out += [(name, _literal(value)) for name, value in plain.items()]
     return tuple(out)
 
 
@@ -83,4 +86,4 @@ def pack_scene(values: Mapping[str, object]) -> np.ndarray:
 
 
 __all__ = ["ALPHA_MIN", "FETCHES", "FETCH_RECORD_STRIDE", "FETCH_TIE", "PEAK_EPS", "PYRAMID_TAPS", "RECORD_STRIDE",
-           "SCENE_FIELDS", "SCENE_OFFSETS", "SCENE_STRIDE", "defines", "pack_scene"]
+           "SCENE_FIELDS", "SCENE_OFFSETS", "SCENE_STRIDE", "TABLE_STRIDE", "defines", "pack_scene"]

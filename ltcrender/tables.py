@@ -30,6 +30,8 @@ import numpy as np
 from svbrdf_base.errors import InputError
 from svbrdf_base.fileio import atomic_write
 
+from .kernel_interface import TABLE_STRIDE
+
 FORMAT = "ltc-table/1"
 BRDF = "cook-torrance-ggx-schlick"
 MASKINGS = ("height-correlated", "uncorrelated", "schlick-ggx")
@@ -37,8 +39,6 @@ AXES = "rows: roughness r in [0,1]; columns: sqrt(1 - cos theta_v) in [0,1]; sam
 NORMALISATION = "m_inv[1][1] = 1"
 CHANNELS = ("m_inv.00", "m_inv.02", "m_inv.20", "m_inv.22", "norm", "fresnel", "fit_error")
 DEFAULT_TABLE = "ltc_ggx_height_correlated_64.exr"
-# The kernels pack a table as [N * N, TABLE_STRIDE]: m_inv 00, 02, 20, 22, norm, fresnel.
-TABLE_STRIDE = 6
 
 
 @dataclass

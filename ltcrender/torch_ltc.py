@@ -7,7 +7,7 @@ two agree to float rounding; the maths is only shared through the formulas, not 
 
 It reads the capture geometry from :class:`CaptureSetup` itself, not from the scene vector the
 kernels get (``ltc.scene_params``): that packing is part of what it checks. The plain constants
-(the pyramid's taps, ``FETCH_TIE``, ``PEAK_EPS``, the fetch modes) come from
+(the pyramid's taps, ``FETCH_TIE``, ``PEAK_EPS``, the fetch modes, the table's stride) come from
 ``ltcrender.kernel_interface``, the one definition the kernels are built with: a copy here would
 only test that two literals are equal, while the oracle is there to check the maths.
 """
@@ -19,9 +19,9 @@ import math
 import torch
 
 from .geometry import CaptureSetup
-from .kernel_interface import FETCH_TIE, FETCHES, PEAK_EPS, PYRAMID_TAPS
+from .kernel_interface import FETCH_TIE, FETCHES, PEAK_EPS, PYRAMID_TAPS, TABLE_STRIDE
 from .ltc import LTCOptions, pyramid_layout
-from .tables import TABLE_STRIDE, LTCTable
+from .tables import LTCTable
 
 
 def _down_matrix(size: int, out: int, dtype) -> torch.Tensor:

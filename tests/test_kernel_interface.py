@@ -58,6 +58,7 @@ def test_defines_round_trip_the_values():
     assert float(d["PEAK_EPS"]) == ki.PEAK_EPS
     assert (float(d["PYRAMID_TAP_OUTER"]), float(d["PYRAMID_TAP_INNER"])) == ki.PYRAMID_TAPS[:2]
     assert {int(d[f"FETCH_{k.upper()}"]) for k in ki.FETCHES} == set(ki.FETCHES.values())
+    assert int(d["TABLE_STRIDE"]) == ki.TABLE_STRIDE
     assert int(d["RECORD_STRIDE"]) == ki.RECORD_STRIDE and int(d["FETCH_RECORD_STRIDE"]) == ki.FETCH_RECORD_STRIDE
 
 
