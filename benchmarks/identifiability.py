@@ -24,7 +24,11 @@ Per pattern:
 - the per-pixel Jacobian at the truth: singular values under 1 % relative noise, and the Cramer-Rao
   bound of every subset of maps (the rest known).
 
-The start is the flat normal and the mean maps of ``MEAN_MATERIALS`` training materials. Writes
+The start is the flat normal and the mean maps of ``MEAN_MATERIALS`` training materials. Every exact
+render is cached per material under ``--cache`` (shared with ``bench_model.py``, whose run leaves the
+128 x 128 inputs the network needs there): with that cache warm the default run took 22 and 27 minutes
+here; cold, the 128 x 128 renders of the glossy held-out materials add about 25 minutes
+(``--no-network`` skips them). Writes
 ``OUT/tables.md``, ``OUT/results.json`` and the ``<!-- identifiability -->`` section of BENCHMARKS.md.
 
     python benchmarks/identifiability.py [--size 32] [--count 12] [--out runs/identifiability]
