@@ -633,6 +633,8 @@ def train(config: TrainConfig, resume: bool = False,
         torch.set_num_threads(config.threads)
     if "WORLD_SIZE" in os.environ and int(os.environ["WORLD_SIZE"]) > 1 and not dist.is_initialized():
         device = resolve_device(config.device, int(os.environ.get("LOCAL_RANK", "0")))
+        if device.type == "cuda":
+            torch.cuda.set_device(device)  # before NCCL starts, so that no rank claims another's GPU
         dist.init_process_group(process_group_backend(device))
     trainer = Trainer(config)
     out = trainer.out
