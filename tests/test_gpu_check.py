@@ -54,3 +54,5 @@ def test_tiny_cpu_measurement_and_its_report(tmp_path):
     lines = gpu_check.format_report(gpu).splitlines()
     assert lines[0] == "device: NVIDIA Test"
     assert "3.00 GiB" in lines[3] and "17.0 days" in lines[4]
+    share = 100 * (figures["split"]["render"] + figures["split"]["staging"]) / per_step
+    assert f"renderer + staging {share:.1f} % of a step" in lines[5]
