@@ -67,7 +67,10 @@ def render(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | No
         setup: the capture geometry (``CaptureSetup()`` when None).
         method: ``"ltc"``, the online renderer of the paper (OpenCL); ``"exact"``, Eq. 1 by
             brute force over every screen texel (OpenCL, ``ltcrender.exact``).
-        table: the LTC table (the shipped one when None); ``method="ltc"`` only.
+        table: the LTC table (the shipped one when None); ``method="ltc"`` only: the exact renderer
+            uses the BRDF's default masking (``kernels/brdf.h``), so a table is refused there
+            rather than silently ignored (a table fitted for another masking term would otherwise
+            compare two different BRDFs).
         options: ``ltc.LTCOptions`` (fetch strategy, diffuse-gradient truncation, precision).
         supersample: screen sub-samples per axis for ``method="exact"`` (automatic when None).
 
@@ -81,6 +84,9 @@ def render(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | No
     check_svbrdf(svbrdf)
     check_pattern(pattern)
     if method == "exact":
+        if table is not None:
+            raise ValueError("table: used by method='ltc' only; method='exact' integrates the BRDF itself "
+                             "(default masking)")
         from .exact import render_exact
 
         if svbrdf.requires_grad:

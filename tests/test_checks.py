@@ -82,3 +82,9 @@ def test_the_package_exports_what_users_need():
         assert hasattr(ltcrender, name) and name in ltcrender.__all__
     table = ltcrender.LTCTable.load()
     assert table.size > 1 and ltcrender.LTCOptions().fetch == "peak"
+
+
+def test_exact_render_refuses_a_table_instead_of_ignoring_it():
+    maps, pattern = _valid(), torch.full((3, 2, 2), 0.5)
+    with pytest.raises(ValueError, match="^table: used by method='ltc' only"):
+        ltcrender.render(maps, pattern, method="exact", table=ltcrender.LTCTable.load(), supersample=1)
