@@ -198,11 +198,14 @@ def omp_lines(rows: list[tuple[str, dict]], args, batch: int, load: str) -> list
 def levers_lines(rows: list[tuple[str, dict]], args, load: str) -> list[str]:
     base = rows[0][1]["seconds"]
     lines = ["### Throughput levers, side by side at the shipped config", "",
-             f"Command: `python benchmarks/bench_train.py --rounds {args.rounds} --block {args.block} "
-             f"--warmup {args.warmup} --threads {args.threads}`: every combination trained by its own "
-             f"`Trainer`, interleaved in blocks of {args.block} steps ({rows[0][1]['count']} timed steps each); "
+             f"Command: `python benchmarks/bench_train.py --part {args.part} --rounds {args.rounds} "
+             f"--block {args.block} --warmup {args.warmup} --threads {args.threads} "
+             f"--omp-rounds {args.omp_rounds}`: every combination trained by its own `Trainer`, interleaved "
+             f"in blocks of {args.block} steps ({rows[0][1]['count']} timed steps each); "
              f"median and range of the step time; load average at the end {load}. The first step includes "
-             "`torch.compile`'s compilation, the data workers' start and the OpenCL builds.", "",
+             "`torch.compile`'s compilation, the data workers' start and the OpenCL builds. The figures hold "
+             "for that load: the gains of one thread and of a passive OpenMP wait grow with the load of other "
+             "processes and may shrink or reverse on an idle machine.", "",
              "| levers | s / step (median) | range | samples / s | speed-up | first step |",
              "|---|---|---|---|---|---|"]
     for name, r in rows:
