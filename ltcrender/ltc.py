@@ -46,27 +46,20 @@ LANES = {"float": 16, "double": 8}
 MAPS_LANES = 8
 # The forward kernel's work-group size (global sizes are padded to a multiple of it).
 RENDER_LOCAL_SIZE = 32
-# Eq. 6's constants: Delta = sigmoid(2 (a cos theta + b)). benchmarks/calibrate_ltc.py finds the
-# objective shallow in (a, b) on its training materials (16 at 128 x 128: best a = 4, b = -1,
-# 1.48 % vs 1.69 % here; 10 at 64 x 64: a = 6, b = -2), while both darken bumpy rough metals of the
-# test set (bench_render, constant pattern: worst material 9.1 % here, 19.3 % and 25.9 % there):
-# b = -0.5 is kept.
+# Eq. 6's constants: Delta = sigmoid(2 (a cos theta + b)); b = -0.5 because the calibration's
+# optimum darkens bumpy rough metals of the test set (BENCHMARKS.md, "Calibration history").
 DELTA_A, DELTA_B = 6.0, -0.5
 # Level of detail = log2(k * d * max(Hp, Wp)), d the light plane's distance over the light's size
-# in LTC space (the lobe's footprint on the plane). The specular fetch's k varies linearly in the
-# roughness r, from LOD_SCALE at r = 0 to LOD_SCALE_ROUGH at r = 1: a glossy lobe's transformed quad
-# is stretched, and the isotropic filter wants a wider footprint than its d suggests, while a rough
-# lobe is nearly the clamped cosine itself. The diffuse fetch (the clamped cosine about the normal,
-# M = I) has its own scale: its footprint covers most of the screen and lands between the two
-# coarsest levels. benchmarks/calibrate_ltc.py, stage 2, peak fetch, mean of the step and smooth
-# patterns on its 16 training materials at 64 x 64: 8.85 % with one scale for all (0.8), 7.63 % with
-# 1.1 for the specular and 0.75 for the diffuse fetch, 5.25 % with the specular scale 1.5 at r = 0
-# and 0.6 at r = 1 (step 6.65 %, smooth 3.86 %; session 5).
+# in LTC space (the lobe's footprint on the plane). The specular fetch's k is linear in the
+# roughness, from LOD_SCALE at r = 0 to LOD_SCALE_ROUGH at r = 1 (a glossy lobe's transformed quad
+# is stretched and the isotropic filter wants a wider footprint; a rough lobe is nearly the clamped
+# cosine); the diffuse fetch (M = I) covers most of the screen and has its own scale. Values from
+# benchmarks/calibrate_ltc.py (BENCHMARKS.md, "Calibration history").
 LOD_SCALE = 1.5
 LOD_SCALE_ROUGH = 0.6
 LOD_SCALE_DIFFUSE = 0.75
-# b_max of Eq. 5, in texture units: a p5 clamped this far uses the coarsest level. With the peak
-# fetch the objective is flat beyond 1 (5.25 % at 2.5, 5.21 % with the bias off, same run).
+# b_max of Eq. 5, in texture units: a p5 clamped this far uses the coarsest level (the objective is
+# flat beyond 1 with the peak fetch).
 BIAS_MAX = 2.5
 # The fetch backward uses one private pyramid buffer per part (see fetch_backward_parts);
 # at most this many bytes for all of them.
