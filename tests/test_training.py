@@ -251,3 +251,16 @@ def test_compiled_training_step_matches_eager(tmp_path):
     for _ in range(2):
         a, b = eager.train_step(), compiled.train_step()
         assert a["loss"] == pytest.approx(b["loss"], rel=1e-4)
+
+
+@pytest.mark.parametrize("channels_last", [False, True])
+def test_the_shipped_checkpoint_still_resumes_into_the_shipped_config(tmp_path, channels_last):
+    config = training.load_config(ROOT / "configs" / "shipped.toml",
+                                  {"out": str(tmp_path), "channels_last": channels_last})
+    trainer = training.Trainer(config)
+    trainer.load_checkpoint(ROOT / "runs" / "shipped" / "checkpoint.pt")
+    model = load_model()
+    assert trainer.step == 11000
+    for key, value in model.net.state_dict().items():
+        assert torch.equal(trainer.net.state_dict()[key], value), key
+    assert torch.equal(trainer.current_pattern(), model.pattern)
