@@ -8,7 +8,7 @@ the baseline run (mean and standard error, paired on the same materials), the re
 under the capture pattern (relative RMSE of the online render of the prediction against the exact
 input) and the checkerboard: ``metrics.stride_energy`` of the encoded predicted maps, the share of
 their non-constant power at the frequencies of a period-2 pattern (the last PixelShuffle's stride)
-and of a period-``2**levels`` one (every upsampler's), beside the true maps' share.
+and of a period-4 one (the one before it), beside the true maps' share.
 
 The checkerboard at initialisation: the same figures for freshly built networks of the baseline
 recipe's shape with the default and the ICNR upsampler initialisation, ``--init-seeds`` each.
@@ -43,10 +43,13 @@ from reconstruct.training import load_config  # noqa: E402
 MAPS = ("normal", "diffuse", "roughness", "specular")
 
 
-def checkerboard(pred: torch.Tensor, levels: int) -> tuple[float, float]:
-    """Mean over materials and channels of ``stride_energy`` of the encoded maps, strides 2 and 2**levels."""
+STRIDES = (2, 4)  # the last two upsamplers' periods; at 32 x 32 a period of 16 is half of all content
+
+
+def checkerboard(pred: torch.Tensor) -> tuple[float, float]:
+    """Mean over materials and channels of ``stride_energy`` of the encoded maps at ``STRIDES``."""
     encoded = encode_svbrdf(pred)
-    return tuple(float(stride_energy(encoded, s).mean()) for s in (2, 2 ** levels))
+    return tuple(float(stride_energy(encoded, s).mean()) for s in STRIDES)
 
 
 def per_material(pred: torch.Tensor, maps: torch.Tensor) -> torch.Tensor:
@@ -58,10 +61,9 @@ def score(model: ReconstructionModel, maps: torch.Tensor, seeds: list[int], cach
     exact, _ = exact_inputs(model, maps, seeds, cache)
     pred = predict_batched(model, exact)
     rerender = render(pred, model.pattern, model.setup)
-    levels = len(model.net.config()["enc_blocks"])
     return {**map_rmse(pred, maps), "per_material": per_material(pred, maps),
             "rerender": float((rerender - exact).norm() / exact.norm()),
-            "checker": checkerboard(pred, levels), "steps": int(model.info.get("steps", 0))}
+            "checker": checkerboard(pred), "steps": int(model.info.get("steps", 0))}
 
 
 def main() -> None:
@@ -74,8 +76,7 @@ def main() -> None:
     base_config = load_config(ROOT / "configs" / "experiments" / "recipe_baseline.toml")
     seeds = procedural.test_seeds(args.count)
     maps = procedural.generate_batch(seeds, base_config.size)
-    levels = len(base_config.network["enc_blocks"])
-    truth_checker = checkerboard(maps, levels)
+    truth_checker = checkerboard(maps)
 
     runs = sorted((d for d in args.runs.iterdir() if (d / "model.pt").is_file()),
                   key=lambda d: (d.name != "baseline", d.name))
@@ -96,18 +97,22 @@ def main() -> None:
             pattern = reference.pattern if reference else torch.full((3, 64, 64), 0.5)
             model = ReconstructionModel(net, pattern, base_config.capture_setup(), {"pattern_kind": "learned"})
             exact, _ = exact_inputs(model, maps, seeds, args.cache)
-            values.append(checkerboard(predict_batched(model, exact), levels))
+            values.append(checkerboard(predict_batched(model, exact)))
         init_rows.append((init, [sum(v[k] for v in values) / len(values) for k in range(2)]))
         print(f"init {init}: stride-2 share {init_rows[-1][1][0]:.4f}", flush=True)
 
-    s = 2 ** levels
+    s = STRIDES[1]
     lines = ["## Levers of issue 15 at quick-run scale (`benchmarks/bench_levers.py`)", "",
              f"Command: `python benchmarks/bench_levers.py --count {args.count}` after training each "
              f"`configs/experiments/recipe_<name>.toml` (`svbrdf-train --config ...`, one at a time, one core): "
              f"{base_config.size} x {base_config.size}, batch {base_config.batch}, seed {base_config.seed}, "
              f"{base_config.steps} steps. Scored on {args.count} held-out procedural materials with exact-rendered "
              "inputs under each run's own learned pattern. One seed each: differences within the ablation's "
-             "run-to-run spread (0.0014 between seeds of the learned pattern at 5000 steps, README) say nothing.",
+             "run-to-run spread (0.0014 between seeds of the learned pattern at 5000 steps, README) say nothing. "
+             "Average: the mean of the four maps' RMSE over the set; vs baseline: the mean and standard error of "
+             "the per-material difference of that average to the baseline run's (negative is better); re-render "
+             "error: relative RMSE of the prediction rendered online under the run's pattern against the exact "
+             "input (it includes the online renderer's own error of a few per cent).",
              "",
              f"| recipe | steps | normal | diffuse | roughness | specular | average | vs baseline (paired, +- s.e.) "
              f"| re-render error | stride-2 share | stride-{s} share |",
