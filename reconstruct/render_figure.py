@@ -1,7 +1,8 @@
 """One picture of the LTC renderer against the exact one, for a procedural material and a pattern.
 
 :func:`make_figure` writes one PNG: the pattern | the LTC render | the exact render, then the
-relative error | the gradient of one pixel's luminance with respect to the pattern
+relative error | the gradient of one pixel's luminance with respect to the pattern (and, in the
+notes, with respect to that pixel's ten map channels)
 (``torch.autograd.grad`` through ``ltcrender.render``) | the numbers. The command is ``ltc-figure``
 (cli/render_figure.py).
 
@@ -72,6 +73,19 @@ def pixel_gradient(svbrdf: torch.Tensor, pattern: torch.Tensor, pixel: tuple[int
     return grad
 
 
+def map_gradient(svbrdf: torch.Tensor, pattern: torch.Tensor, pixel: tuple[int, int],
+                 options: LTCOptions) -> torch.Tensor:
+    """``d luminance(LTC image[0, :, i, j]) / d svbrdf[0, :, i, j]``, ``[10]`` (normal xyz, diffuse
+    rgb, roughness, specular rgb): through the renderer's backward to the maps. A pixel depends on
+    its own texel's maps only, so these ten numbers are the whole gradient."""
+    maps = svbrdf.clone().requires_grad_(True)
+    image = ltcrender.render(maps, pattern.detach(), options=options)
+    i, j = pixel
+    value = luminance(image[0, :, i, j, None, None])[0, 0]
+    (grad,) = torch.autograd.grad(value, maps)
+    return grad[0, :, i, j]
+
+
 def support_box(g: np.ndarray, mass: float = 0.995, pad: float = 0.25, minimum: int = 16) -> tuple[int, int, int, int]:
     """Rows ``[r0, r1)`` and columns ``[c0, c1)`` holding ``mass`` of ``|g|`` (trimmed equally at both ends),
     padded by ``pad`` of their size, at least ``minimum`` texels wide; the whole array if ``g`` is 0."""
@@ -122,6 +136,7 @@ def make_figure(seed: int, pattern_spec: str, size: int, out: Path, pixel: tuple
     print(f"exact render (supersample {ss}) ...", flush=True)
     exact_img = ltcrender.render(svbrdf, pattern, method="exact", supersample=ss)
     grad = pixel_gradient(svbrdf, pattern, pixel, options)
+    dmaps = map_gradient(svbrdf, pattern, pixel, options).numpy()
 
     a, e = ltc_img[0].double().numpy(), exact_img[0].double().numpy()
     mean = float(e.mean())
@@ -176,6 +191,9 @@ def make_figure(seed: int, pattern_spec: str, size: int, out: Path, pixel: tuple
              f"                exact {np.round(e[:, i, j], 4)}",
              f"gradient: sum {float(g.sum()):.4g}, max {float(g.max()):.4g}",
              f"diffuse gradient {'kept' if diffuse_gradient else 'truncated (paper)'}",
+             f"d lum / d maps at the pixel: normal {np.round(dmaps[0:3], 4)}",
+             f"  diffuse {np.round(dmaps[3:6], 4)}, roughness {dmaps[6]:.4g}",
+             f"  specular {np.round(dmaps[7:10], 4)}",
              "",
              f"display: exposure {exposure:.3g} (exact p99 -> 1), sRGB"]
     ax.text(0.0, 1.0, "\n".join(lines), va="top", ha="left", family="monospace", fontsize=9.5,

@@ -16,7 +16,7 @@ from ltcrender.ltc import LTCOptions
 from reconstruct import procedural
 from reconstruct.imageio import read_image
 from reconstruct.patterns import BENCH_PATTERNS, NOISE_BLOCKS, bench_pattern, fixed_pattern
-from reconstruct.render_figure import luminance, pixel_gradient, support_box
+from reconstruct.render_figure import luminance, map_gradient, pixel_gradient, support_box
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -80,6 +80,28 @@ def _refusal(argv, capsys) -> str:
     err = capsys.readouterr().err.strip()
     assert code == 2 and "\n" not in err and err.startswith("ltc-figure: error:"), err
     return err
+
+
+def test_map_gradient_matches_central_differences_of_the_pixel():
+    import ltcrender
+
+    opts = LTCOptions(precision="double")
+    svbrdf = procedural.generate(3, 16)[None].double()
+    pattern = fixed_pattern("step", 32).double() * 0.8 + 0.1
+    pixel = (6, 9)
+    grad = map_gradient(svbrdf, pattern, pixel, opts)
+    assert grad.shape == (10,) and grad.abs().sum() > 0
+
+    def lum(maps):
+        return float(luminance(ltcrender.render(maps, pattern, options=opts)[0, :, pixel[0], pixel[1], None, None]))
+
+    h = 1e-6
+    for c in (3, 6, 8):  # a diffuse, the roughness and a specular channel (away from their bounds)
+        plus, minus = svbrdf.clone(), svbrdf.clone()
+        plus[0, c, pixel[0], pixel[1]] += h
+        minus[0, c, pixel[0], pixel[1]] -= h
+        fd = (lum(plus) - lum(minus)) / (2 * h)
+        assert abs(float(grad[c]) - fd) <= 1e-4 * max(abs(fd), 1e-3), c
 
 
 def test_bad_inputs_are_refused_in_one_line(tmp_path, capsys):
