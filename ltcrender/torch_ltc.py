@@ -24,9 +24,9 @@ from .ltc import LTCOptions, pyramid_layout
 from .tables import LTCTable
 
 
-def _down_matrix(size: int, out: int, dtype) -> torch.Tensor:
+def _down_matrix(size: int, out: int, dtype, device=None) -> torch.Tensor:
     """[out, size] the renormalised 4-tap decimation along one axis."""
-    m = torch.zeros(out, size, dtype=dtype)
+    m = torch.zeros(out, size, dtype=dtype, device=device)
     for o in range(out):
         for t, w in enumerate(PYRAMID_TAPS):
             x = 2 * o - 1 + t
@@ -40,15 +40,15 @@ def pyramid(pattern: torch.Tensor) -> list[torch.Tensor]:
     layout = pyramid_layout(pattern.shape[1], pattern.shape[2])
     levels = [pattern]
     for (w0, h0, _), (w1, h1, _) in zip(layout[:-1], layout[1:], strict=True):
-        dy = _down_matrix(int(h0), int(h1), pattern.dtype)
-        dx = _down_matrix(int(w0), int(w1), pattern.dtype)
+        dy = _down_matrix(int(h0), int(h1), pattern.dtype, pattern.device)
+        dx = _down_matrix(int(w0), int(w1), pattern.dtype, pattern.device)
         levels.append(dy @ levels[-1] @ dx.T)
     return levels
 
 
 def _lookup(table: LTCTable, r: torch.Tensor, cos_t: torch.Tensor):
     n = table.size
-    packed = torch.from_numpy(table.packed()).to(r.dtype)
+    packed = torch.from_numpy(table.packed()).to(r.device, r.dtype)
     fr = r.clamp(0, 1) * (n - 1)
     fu = torch.sqrt((1 - cos_t).clamp(0, 1)) * (n - 1)
     i0 = torch.clamp(torch.floor(fr), max=n - 2).long()
@@ -63,8 +63,8 @@ def _lookup(table: LTCTable, r: torch.Tensor, cos_t: torch.Tensor):
 def _view_frame(n: torch.Tensor, v: torch.Tensor):
     t = v - n * (n * v).sum(-1, keepdim=True)
     length = t.norm(dim=-1, keepdim=True)
-    a = torch.where((n[:, 0].abs() < 0.9)[:, None], torch.tensor([1.0, 0, 0], dtype=n.dtype),
-                    torch.tensor([0, 1.0, 0], dtype=n.dtype))
+    a = torch.where((n[:, 0].abs() < 0.9)[:, None], torch.tensor([1.0, 0, 0], dtype=n.dtype, device=n.device),
+                    torch.tensor([0, 1.0, 0], dtype=n.dtype, device=n.device))
     fallback = torch.nn.functional.normalize(torch.cross(a, n, dim=-1), dim=-1)
     x_axis = torch.where(length > 1e-6, t / length.clamp_min(1e-30), fallback)
     y_axis = torch.cross(n, x_axis, dim=-1)
@@ -94,7 +94,7 @@ def _clipped_integral(q: torch.Tensor, eps: float):
             j = (i + k) % 8
             nxt = torch.where(valid[:, j], torch.full_like(nxt, j), nxt)
         a = unit[:, i]
-        b = unit[torch.arange(len(q)), nxt.clamp_min(0)]
+        b = unit[torch.arange(len(q), device=q.device), nxt.clamp_min(0)]
         c = torch.cross(b, a, dim=-1)
         s = c.norm(dim=-1, keepdim=True)
         theta = torch.atan2(s, (a * b).sum(-1, keepdim=True))
@@ -154,13 +154,13 @@ def _fetch_point(q: torch.Tensor, mode: int, n_levels: int, texels: int,
         return p[:, 2].clamp_min(0) * (np_ * p).sum(-1).abs() / (d2 * d2)
 
     best = weight(p5)
-    choice = torch.zeros(len(q), dtype=torch.long)
+    choice = torch.zeros(len(q), dtype=torch.long, device=q.device)
     for k in range(4):  # a corner wins only by more than FETCH_TIE (kernels/ltc_shade_terms.h)
         w = weight(q[:, k])
         better = w > best * (1 + FETCH_TIE)
         best = torch.where(better, w, best)
         choice = torch.where(better, torch.full_like(choice, k + 1), choice)
-    corner_uv = torch.tensor([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=q.dtype)
+    corner_uv = torch.tensor([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=q.dtype, device=q.device)
     uv = torch.where((choice == 0)[:, None], uv5, corner_uv[(choice - 1).clamp_min(0)])
     dist = (uv_it - uv5).norm(dim=-1)
     bias = dist * lod_max / (opts.bias_max * lod.clamp_min(1e-3)) * (lod_max - lod)
@@ -175,7 +175,7 @@ def _trilinear(levels: list[torch.Tensor], f: torch.Tensor) -> torch.Tensor:
     k0 = torch.clamp(torch.floor(lod), max=n_levels - 1).long()
     k1 = torch.clamp(k0 + 1, max=n_levels - 1)
     w1 = lod - k0
-    out = torch.zeros(len(f), 3, dtype=f.dtype)
+    out = torch.zeros(len(f), 3, dtype=f.dtype, device=f.device)
     u, v = f[:, 0].clamp(0, 1), f[:, 1].clamp(0, 1)
     for k, level in enumerate(levels):
         wl = (k0 == k) * (1 - w1) + (k1 == k) * w1
@@ -204,16 +204,18 @@ def render_torch(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetu
     table = table or default_table()
     opts = options or LTCOptions()
     dtype = pattern.dtype
+    device = pattern.device  # every tensor it makes lives there: the oracle runs on a GPU as it is
     eps = 1e-12 if dtype == torch.float64 else 1e-7
     b, _, h, w = svbrdf.shape
-    maps = svbrdf.permute(0, 2, 3, 1).reshape(-1, 10).to(dtype)
+    maps = svbrdf.permute(0, 2, 3, 1).reshape(-1, 10).to(device, dtype)
     n, kd, r, ks = maps[:, 0:3], maps[:, 3:6], maps[:, 6], maps[:, 7:10]
-    pts = torch.from_numpy(setup.surface_points(h, w)).to(dtype).reshape(1, -1, 3).expand(b, -1, -1).reshape(-1, 3)
-    cam = torch.from_numpy(setup.camera_position()).to(dtype)
+    pts = torch.from_numpy(setup.surface_points(h, w)).to(device, dtype).reshape(1, -1, 3)
+    pts = pts.expand(b, -1, -1).reshape(-1, 3)
+    cam = torch.from_numpy(setup.camera_position()).to(device, dtype)
     v = torch.nn.functional.normalize(cam - pts, dim=-1)
     cos_v = (n * v).sum(-1)
     x_axis, y_axis = _view_frame(n, v)
-    corners = torch.from_numpy(setup.light_corners()).to(dtype)
+    corners = torch.from_numpy(setup.light_corners()).to(device, dtype)
     rel = corners[None] - pts[:, None]  # [N, 4, 3]
     q = torch.stack([(rel * x_axis[:, None]).sum(-1), (rel * y_axis[:, None]).sum(-1),
                      (rel * n[:, None]).sum(-1)], -1)
