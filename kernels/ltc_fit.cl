@@ -13,14 +13,19 @@
 #endif
 #include "brdf.h"
 
-/* cos theta_v is kept below grazing: the lobe at exactly 90 degrees is degenerate. */
-#define COS_THETA_V_MIN ((real)0.0008)
+/* COS_THETA_V_MIN: cos theta_v is kept above grazing, the lobe at exactly 90 degrees is degenerate.
+ * LTC_STRIDE (11): the reals per candidate, as above. */
+#ifndef COS_THETA_V_MIN
+#error "COS_THETA_V_MIN: passed by ltcrender/kernel_interface.py"
+#endif
+#ifndef LTC_STRIDE
+#error "LTC_STRIDE: passed by ltcrender/kernel_interface.py"
+#endif
 /* Exponent p of the objective integral |f cos - norm D_ltc|^p (the host passes
  * FitOptions.error_power: 1, the L1 distance, by default; the reference fitter uses 3). */
 #ifndef ERROR_POWER
 #define ERROR_POWER 1
 #endif
-#define LTC_STRIDE 11
 /* F0 (in thousandths) of the Schlick part of the objective; 0 fits the F = 1 lobe only. */
 #ifndef FIT_F0_PERMILLE
 #define FIT_F0_PERMILLE 0
@@ -32,7 +37,7 @@
 
 inline real3 cell_view(real u)
 {
-    real ct = fmax((real)1 - u * u, COS_THETA_V_MIN);
+    real ct = fmax((real)1 - u * u, (real)COS_THETA_V_MIN);
     return (real3)(sqrt(fmax((real)1 - ct * ct, (real)0)), 0, ct);
 }
 

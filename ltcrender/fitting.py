@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import runtime
-from .kernel_interface import ALPHA_MIN
+from .kernel_interface import ALPHA_MIN, LTC_STRIDE
 
 MASKINGS = {"height-correlated": 0, "uncorrelated": 1, "schlick-ggx": 2}
 BRDF_NAME = "cook-torrance-ggx-schlick"
@@ -105,17 +105,19 @@ def m_inv_from_params(params: np.ndarray) -> np.ndarray:
 
 
 def pack_ltc(params: np.ndarray) -> np.ndarray:
-    """Candidates ``[k, 4]`` -> the kernels' packed ``[k, 11]``: M, M^-1 entries and det(M^-1).
+    """Candidates ``[k, 4]`` -> the kernels' packed ``[k, LTC_STRIDE]``: M, M^-1 entries and det(M^-1).
 
     ``M = Ry(phi) A``, ``A = [[m11, 0, m13], [0, m22, 0], [0, 0, 1]]`` (see kernels/ltc_fit.cl).
     """
     phi, m11, m22, m13 = params[:, 0], np.exp(params[:, 1]), np.exp(params[:, 2]), params[:, 3]
     c, s = np.cos(phi), np.sin(phi)
-    return np.stack(
+    packed = np.stack(
         [c * m11, c * m13 + s, m22, -s * m11, -s * m13 + c,
          (c - m13 * s) / m11, (-s - m13 * c) / m11, 1 / m22, s, c, 1 / (m11 * m22)],
         axis=1,
     )
+    assert packed.shape[1] == LTC_STRIDE
+    return packed
 
 
 def _pad_rows(a: np.ndarray, rows: int) -> np.ndarray:
@@ -155,7 +157,7 @@ class _Kernels:
         self.cell_norm = None
         # Candidate buffers sized for the largest batch (a whole initial simplex of every cell).
         self.max_candidates = runtime.padded(self.n_cells * (PARAMS + 1))
-        self.ltc_buf = runtime.empty_device(self.max_candidates * 11 * self.real.itemsize)
+        self.ltc_buf = runtime.empty_device(self.max_candidates * LTC_STRIDE * self.real.itemsize)
         self.cell_buf = runtime.empty_device(self.max_candidates * 4)
         self.out_buf = runtime.empty_device(self.max_candidates * self.blocks * self.real.itemsize)
 

@@ -41,6 +41,12 @@ RECORD_STRIDE = 12
 # Reals per pixel of the fetch records where the maps' gradient is wanted: per fetch T[3],
 # dT/du[3], dT/dv[3], dT/dlod[3], then each fetch's p5-or-corner choice.
 FETCH_RECORD_STRIDE = 26
+# Reals per LTC candidate of the fit (ltcrender/fitting.py pack_ltc, kernels/ltc_fit.cl): M 00, 02,
+# 11, 20, 22, then M^-1 00, 02, 11, 20, 22, then det(M^-1).
+LTC_STRIDE = 11
+# The fit's view at a cell is kept this far above grazing (cos theta_v, kernels/ltc_fit.cl
+# cell_view): the lobe at exactly 90 degrees is degenerate.
+COS_THETA_V_MIN = 8e-4
 # alpha = r^2 is clamped here (r = 0.05): below it the GGX lobe is narrower than any texel the
 # renderers resolve, and the LTC table's fit does not go further.
 ALPHA_MIN = 2.5e-3
@@ -65,6 +71,7 @@ def defines() -> tuple[tuple[str, str], ...]:
     out = [(f"SCENE_{name.upper()}", _literal(offset)) for name, offset in SCENE_OFFSETS.items()]
     out += [(f"FETCH_{name.upper()}", _literal(mode)) for name, mode in FETCHES.items()]
     plain = {"TABLE_STRIDE": TABLE_STRIDE, "RECORD_STRIDE": RECORD_STRIDE, "FETCH_RECORD_STRIDE": FETCH_RECORD_STRIDE,
+             "LTC_STRIDE": LTC_STRIDE, "COS_THETA_V_MIN": COS_THETA_V_MIN,
              "ALPHA_MIN": ALPHA_MIN, "PYRAMID_TAP_OUTER": PYRAMID_TAPS[0], "PYRAMID_TAP_INNER": PYRAMID_TAPS[1],
              "FETCH_TIE": FETCH_TIE, "PEAK_EPS": PEAK_EPS}
     out += [(name, _literal(value)) for name, value in plain.items()]
@@ -85,5 +92,6 @@ def pack_scene(values: Mapping[str, object]) -> np.ndarray:
     return p
 
 
-__all__ = ["ALPHA_MIN", "FETCHES", "FETCH_RECORD_STRIDE", "FETCH_TIE", "PEAK_EPS", "PYRAMID_TAPS", "RECORD_STRIDE",
-           "SCENE_FIELDS", "SCENE_OFFSETS", "SCENE_STRIDE", "TABLE_STRIDE", "defines", "pack_scene"]
+__all__ = ["ALPHA_MIN", "COS_THETA_V_MIN", "FETCHES", "FETCH_RECORD_STRIDE", "FETCH_TIE", "LTC_STRIDE", "PEAK_EPS",
+           "PYRAMID_TAPS", "RECORD_STRIDE", "SCENE_FIELDS", "SCENE_OFFSETS", "SCENE_STRIDE", "TABLE_STRIDE", "defines",
+           "pack_scene"]

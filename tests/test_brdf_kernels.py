@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from ltcrender import fitting, validation
+from ltcrender.kernel_interface import COS_THETA_V_MIN
 from ltcrender.tables import LTCTable
 
 MASKINGS = list(fitting.MASKINGS)
@@ -332,7 +333,7 @@ def test_shipped_table_norm_and_fresnel_equal_quadrature():
     n = table.size
     for i, j in [(8, 0), (16, 30), (32, 50), (48, 20), (63, 56), (40, 63)]:
         r, u = i / (n - 1), j / (n - 1)
-        cos_t = max(1 - u * u, 0.0008)  # the fitter's COS_THETA_V_MIN
+        cos_t = max(1 - u * u, COS_THETA_V_MIN)
         q = albedo_quadrature(r, cos_t, table.masking)
         q_fresnel = albedo_quadrature(r, cos_t, table.masking, f0=0.0)[0]
         # 8e-3: the fitter's 64 x 64 moment samples (see test_white_furnace_norm_equals_quadrature)

@@ -60,6 +60,7 @@ def test_defines_round_trip_the_values():
     assert {int(d[f"FETCH_{k.upper()}"]) for k in ki.FETCHES} == set(ki.FETCHES.values())
     assert int(d["TABLE_STRIDE"]) == ki.TABLE_STRIDE
     assert int(d["RECORD_STRIDE"]) == ki.RECORD_STRIDE and int(d["FETCH_RECORD_STRIDE"]) == ki.FETCH_RECORD_STRIDE
+    assert int(d["LTC_STRIDE"]) == ki.LTC_STRIDE and float(d["COS_THETA_V_MIN"]) == ki.COS_THETA_V_MIN
 
 
 def test_a_define_of_the_interface_cannot_be_overridden():
@@ -80,19 +81,44 @@ def _build_without(file: str, missing: str, defines: tuple[tuple[str, str], ...]
     return str(info.value)
 
 
-@pytest.mark.parametrize("name", [k for k, _ in ki.defines()])
+# The defines only the LTC fit reads (kernels/ltc_fit.cl); every other one is the renderer's.
+FIT_ONLY = ("LTC_STRIDE", "COS_THETA_V_MIN")
+
+
+@pytest.mark.parametrize("name", [k for k, _ in ki.defines() if k not in FIT_ONLY])
 def test_the_renderer_does_not_build_without_a_define(name):
-    """Every define the interface passes is checked by kernels/ltc_render.cl (or the headers it
-    includes): none falls back to a kernel-side copy."""
+    """Every define the interface passes but the fit's own is checked by kernels/ltc_render.cl (or
+    the headers it includes): none falls back to a kernel-side copy."""
     log = _build_without("ltc_render.cl", name, (("BRDF_VECTOR_WIDTH", "8"),))
     expected = "SCENE_<FIELD>" if name.startswith("SCENE_") else name
     assert f"{expected}: {MESSAGE}" in log
 
 
 @pytest.mark.parametrize(("file", "name"), [("exact_render.cl", "ALPHA_MIN"), ("ltc_fit.cl", "ALPHA_MIN"),
+                                            *[("ltc_fit.cl", name) for name in FIT_ONLY],
                                             ("pyramid.cl", "PYRAMID_TAP_OUTER"), ("pyramid.cl", "PYRAMID_TAP_INNER")])
 def test_other_kernels_do_not_build_without_their_defines(file, name):
     assert f"{name}: {MESSAGE}" in _build_without(file, name)
+
+
+def test_the_fit_only_defines_are_the_interfaces():
+    assert set(FIT_ONLY) <= {k for k, _ in ki.defines()}
+
+
+KERNEL_SUFFIXES = (".cl", ".h")
+
+
+def test_no_kernel_defines_an_interface_constant_itself():
+    """No kernel source #defines (or #undefs) a name the interface passes: a kernel-side copy would
+    either clash with the -D define or, behind an #ifndef, hide a missing one."""
+    import re
+
+    names = {k for k, _ in ki.defines()} | {"SCENE_STRIDE"}
+    sources = [p for p in runtime.kernels_dir().iterdir() if p.suffix in KERNEL_SUFFIXES]
+    assert sources
+    for path in sources:
+        for match in re.finditer(r"^\s*#\s*(?:define|undef)\s+(\w+)", path.read_text(), re.M):
+            assert match.group(1) not in names, f"{path.name} defines {match.group(1)} itself"
 
 
 def test_the_torch_oracle_does_not_use_the_scene_packing():

@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 
 from ltcrender import fitting, validation
+from ltcrender.kernel_interface import COS_THETA_V_MIN
 from ltcrender.tables import LTCTable
 
 BRUTE_FORCE_SAMPLES = 192  # per axis: 2.5e-4 relative RMS against 1024 x 1024
@@ -187,7 +188,7 @@ LOBE_CELLS = [(15, 0), (15, 10), (12, 10), (9, 5), (9, 10), (6, 5), (6, 13)]
 
 def lobe_l1(result, i, j, w):
     r, u = fitting.grid_axis(16)[i], fitting.grid_axis(16)[j]
-    cos_t = max(1 - u * u, 0.0008)
+    cos_t = max(1 - u * u, COS_THETA_V_MIN)
     v = np.array([math.sqrt(1 - cos_t**2), 0, cos_t])
     alpha = max(r * r, validation.ALPHA_MIN)
     f = validation.ggx_spec_cos(v, w, alpha)
