@@ -51,23 +51,38 @@ ADVERSARIAL_WEIGHT = 1e-3
 # fell; with this term it left that plateau within 300 steps (README, the pattern ablation).
 NORMAL_LOSSES = ("l1", "l2")
 NORMAL_L2_WEIGHT = 10.0
+# map_loss="l2": the diffuse, roughness and specular terms become MAP_L2_WEIGHT * mean(encoded
+# error^2). L1's optimum is the median of what the image leaves open, so where one image cannot
+# tell a metal from a dielectric the network picks one side and pays double when it is wrong; the
+# squared error's optimum is the mean, the hedge that the RMSE figures reward. The weight gives the
+# squared term L1's slope at the error these maps have after a few thousand steps (about 0.15:
+# 2 * 3.0 * 0.15 ~ 1), as NORMAL_L2_WEIGHT does for the normals' 0.05.
+MAP_LOSSES = ("l1", "l2")
+MAP_L2_WEIGHT = 3.0
 LOSS_BALANCES = ("none", "log")
 # Below an error of this size a map's weight under "log" stops growing (1/floor at most).
 LOG_BALANCE_FLOOR = 1e-3
 
 
-def map_terms(pred: torch.Tensor, target: torch.Tensor, normal_loss: str = "l1") -> dict[str, torch.Tensor]:
+def map_terms(pred: torch.Tensor, target: torch.Tensor, normal_loss: str = "l1",
+              map_loss: str = "l1") -> dict[str, torch.Tensor]:
     """Per-map error of the encoded maps, ``{"normal", "diffuse", "roughness", "specular"}``: the mean
     absolute error, except the normal map's ``NORMAL_L2_WEIGHT * mean squared error`` with
-    ``normal_loss="l2"``. The maps are encoded once for all four."""
+    ``normal_loss="l2"`` and the other three maps' ``MAP_L2_WEIGHT * mean squared error`` with
+    ``map_loss="l2"``. The maps are encoded once for all four."""
     if pred.shape != target.shape:
         raise ValueError(f"pred {tuple(pred.shape)} and target {tuple(target.shape)} differ in shape")
     if normal_loss not in NORMAL_LOSSES:
         raise ValueError(f"normal_loss: expected one of {', '.join(NORMAL_LOSSES)}, got {normal_loss!r}")
+    if map_loss not in MAP_LOSSES:
+        raise ValueError(f"map_loss: expected one of {', '.join(MAP_LOSSES)}, got {map_loss!r}")
     diff = encode_svbrdf(pred) - encode_svbrdf(target)
     terms = {name: diff[..., sl, :, :].abs().mean() for name, sl in MAP_SLICES.items()}
     if normal_loss == "l2":
         terms["normal"] = NORMAL_L2_WEIGHT * (diff[..., MAP_SLICES["normal"], :, :] ** 2).mean()
+    if map_loss == "l2":
+        for name in ("diffuse", "roughness", "specular"):
+            terms[name] = MAP_L2_WEIGHT * (diff[..., MAP_SLICES[name], :, :] ** 2).mean()
     return terms
 
 
@@ -184,15 +199,17 @@ def generator_loss(
     adversarial_weight: float = ADVERSARIAL_WEIGHT,
     normal_loss: str = "l1",
     loss_balance: str = "none",
+    map_loss: str = "l1",
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Eq. 7: ``pixel_weight * L_pix + adversarial_weight * L_cadv``, and the terms as floats.
 
     ``critic=None`` or ``adversarial_weight=0`` gives the pixel loss alone. ``normal_loss="l2"``
-    replaces the normal map's L1 term by ``NORMAL_L2_WEIGHT`` times its mean squared error.
-    ``loss_balance`` combines the per-map terms (:func:`combine_terms`); the logged ``"pixel"`` is
-    their plain mean whatever the balance, so runs stay comparable.
+    replaces the normal map's L1 term by ``NORMAL_L2_WEIGHT`` times its mean squared error, and
+    ``map_loss="l2"`` the other maps' by ``MAP_L2_WEIGHT`` times theirs. ``loss_balance`` combines
+    the per-map terms (:func:`combine_terms`); the logged ``"pixel"`` is their plain mean whatever
+    the balance, so runs stay comparable.
     """
-    terms = map_terms(pred, target, normal_loss)
+    terms = map_terms(pred, target, normal_loss, map_loss)
     pix = sum(terms.values()) / len(terms)
     total = pixel_weight * (pix if loss_balance == "none" else combine_terms(terms, loss_balance))
     logs = {f"l1_{k}": v.item() for k, v in terms.items()}

@@ -11,10 +11,11 @@ Throughput options (off by default; none changes what is computed, only how):
 ``channels_last`` keeps the network's weights and activations in NHWC memory (the layer norms
 then normalise a contiguous last axis and the convolutions skip their layout conversions);
 ``compile`` runs the network's training forward through ``torch.compile`` (the first step then
-takes minutes; validation stays eager); ``data_workers = N`` makes the next batches' materials in
-N worker processes while the current step runs. A batch is the pure function
-:func:`batch_materials` of (config, step, rank), so the worker path gives bitwise the batches of
-the in-process one and a resumed run stays exact.
+takes minutes; validation stays eager); ``workers = N`` (also spelt ``data_workers``) makes the
+next batches' materials in N ``torch.utils.data`` worker processes while the current step runs
+(``reconstruct.data_loading``). A batch is the pure function :func:`batch_materials` of (config,
+step, rank), so the worker path gives bitwise the batches of the in-process one and a resumed run
+stays exact.
 
 Devices: ``device = "auto" | "cpu" | "cuda" | "cuda:N"`` places the network, the critic, the
 losses and the pattern's logits (``auto``: CUDA where available, else the CPU; under torchrun plain
@@ -34,13 +35,11 @@ been measured. Off by default.
 
 from __future__ import annotations
 
-import concurrent.futures
 import contextlib
 import copy
 import csv
 import dataclasses
 import math
-import multiprocessing
 import os
 import time
 from collections.abc import Callable
@@ -57,6 +56,7 @@ from svbrdf_base.errors import InputError
 from svbrdf_base.fileio import output_folder
 
 from . import losses, patterns, procedural
+from .data_loading import BatchLoader, BatchSpec, batch_materials, batch_seeds
 from .metrics import map_rmse
 from .model import CHECKPOINT_FORMAT, ReconstructionModel, safe_load, safe_save
 from .network import DEFAULT_NET_CONFIG, PatchCritic, SVBRDFNet
@@ -108,6 +108,7 @@ class TrainConfig:
     pixel_weight: float = losses.PIXEL_WEIGHT
     adversarial_weight: float = losses.ADVERSARIAL_WEIGHT
     normal_loss: str = "l1"  # or "l2" (losses.NORMAL_L2_WEIGHT * squared error of the normal map)
+    map_loss: str = "l1"  # or "l2" (losses.MAP_L2_WEIGHT * squared error of diffuse, roughness, specular)
     loss_balance: str = "none"  # or "log": each map's term divided by its current size (losses.py)
     render_loss_weight: float = 0.0  # > 0: add the rendering loss under the capture pattern (losses.py)
     critic: bool = True
@@ -125,7 +126,7 @@ class TrainConfig:
     threads: int = 0  # torch threads per rank (0: torch's default)
     channels_last: bool = False  # NHWC memory for the network (module docstring)
     compile: bool = False  # torch.compile the network's training forward
-    data_workers: int = 0  # processes making the next batches' materials (0: in the training process)
+    workers: int = 0  # torch.utils.data processes making the next batches (0: in the training process)
     device: str = "auto"  # auto | cpu | cuda | cuda:N (module docstring)
     amp: bool = False  # bf16 autocast of the network's forward, CUDA only (module docstring)
     network: dict = field(default_factory=lambda: dict(DEFAULT_NET_CONFIG))
@@ -152,8 +153,8 @@ class TrainConfig:
         if self.families not in procedural.FAMILY_MIXES:
             raise InputError(f"config: families must be one of {', '.join(sorted(procedural.FAMILY_MIXES))}, "
                              f"got {self.families!r}")
-        if not (isinstance(self.data_workers, int) and self.data_workers >= 0):
-            raise InputError(f"config: data_workers must be an integer >= 0, got {self.data_workers!r}")
+        if not (isinstance(self.workers, int) and self.workers >= 0):
+            raise InputError(f"config: workers must be an integer >= 0, got {self.workers!r}")
         check_device_name(self.device)
         if not 0 <= self.lr_min < self.lr:
             raise InputError(f"config: lr_min must be in [0, lr), got {self.lr_min!r}")
@@ -165,6 +166,9 @@ class TrainConfig:
         if self.loss_balance not in losses.LOSS_BALANCES:
             raise InputError(f"config: loss_balance must be one of {', '.join(losses.LOSS_BALANCES)}, "
                              f"got {self.loss_balance!r}")
+        if self.map_loss not in losses.MAP_LOSSES:
+            raise InputError(f"config: map_loss must be one of {', '.join(losses.MAP_LOSSES)}, "
+                             f"got {self.map_loss!r}")
         if self.normal_loss not in losses.NORMAL_LOSSES:
             raise InputError(f"config: normal_loss must be one of {', '.join(losses.NORMAL_LOSSES)}, "
                              f"got {self.normal_loss!r}")
@@ -214,6 +218,21 @@ def _toml_value(v) -> str:
     return repr(v)
 
 
+# Former key names still read (configs/shipped_v2.toml and its run say data_workers).
+CONFIG_ALIASES = {"data_workers": "workers"}
+
+
+def _canonical_keys(values: dict) -> dict:
+    """``values`` with every alias of ``CONFIG_ALIASES`` renamed; both names at once is an InputError."""
+    values = dict(values)
+    for alias, name in CONFIG_ALIASES.items():
+        if alias in values:
+            if name in values:
+                raise InputError(f"config: {alias} is the former name of {name}; give one of them")
+            values[name] = values.pop(alias)
+    return values
+
+
 def load_config(path: str | os.PathLike | None = None, overrides: dict | None = None) -> TrainConfig:
     """Defaults, then the TOML file, then ``overrides``; unknown keys and bad values are InputError."""
     values: dict = {}
@@ -225,7 +244,8 @@ def load_config(path: str | os.PathLike | None = None, overrides: dict | None = 
             raise InputError(f"{path}: cannot read config ({exc.strerror})") from None
         except tomllib.TOMLDecodeError as exc:
             raise InputError(f"{path}: not valid TOML ({exc})") from None
-    values.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    values = _canonical_keys(values)
+    values.update(_canonical_keys({k: v for k, v in (overrides or {}).items() if v is not None}))
     defaults = TrainConfig()
     known = {f.name: f for f in dataclasses.fields(TrainConfig)}
     kwargs = {}
@@ -275,73 +295,6 @@ class PatternParameter(torch.nn.Module):
         return patterns.pattern_from_logits(logits, self.parametrization)
 
 
-def batch_seeds(step: int, batch: int, rank: int = 0, world: int = 1) -> list[int]:
-    """The material seeds of rank ``rank``'s share of the global batch of ``step``."""
-    per_rank = batch // world
-    first = (step * batch + rank * per_rank) % procedural.TRAIN_SEED_LIMIT
-    return [procedural.train_seed((first + k) % procedural.TRAIN_SEED_LIMIT) for k in range(per_rank)]
-
-
-_STRIP_SOURCES: dict[tuple, _StripSource] = {}
-
-
-def batch_materials(data: str, size: int, seed: int, step: int, batch: int, rank: int = 0,
-                    world: int = 1, families: str = "v1") -> torch.Tensor:
-    """The training materials ``[batch / world, 10, size, size]`` of ``step`` on ``rank``: procedural
-    (``data == "procedural"``) or from a folder of Deschaintre et al. strips. A pure function of its
-    arguments, so a worker process makes the very batch the training process would."""
-    seeds = batch_seeds(step, batch, rank, world)
-    if data == "procedural":
-        return procedural.generate_batch(seeds, size, families)
-    key = (data, size, seed)
-    if key not in _STRIP_SOURCES:  # indexing the folder once per process
-        from .deschaintre import DeschaintreDataset
-
-        _STRIP_SOURCES[key] = _StripSource(DeschaintreDataset(data, crop=size, train=True, seed=seed))
-    return _STRIP_SOURCES[key].materials(seeds)
-
-
-def _init_data_worker() -> None:
-    torch.set_num_threads(1)  # the training process keeps the cores' threads
-
-
-class BatchPrefetcher:
-    """Makes the batches of the next steps in worker processes while the current step runs.
-
-    ``get(step)`` returns :func:`batch_materials` of ``step`` and queues the steps after it, up to
-    ``depth`` ahead; asked for a step it did not queue (the first call, a resume), it starts again
-    from there. The workers are spawned, not forked: a fork would copy the training process's
-    OpenCL and OpenMP state.
-    """
-
-    def __init__(self, workers: int, args: tuple, depth: int | None = None, families: str = "v1") -> None:
-        self.args = args  # (data, size, seed) ...
-        self.families = families
-        self.tail = None  # ... and (batch, rank, world)
-        self.depth = depth or 2 * workers
-        self.pool = concurrent.futures.ProcessPoolExecutor(
-            workers, mp_context=multiprocessing.get_context("spawn"), initializer=_init_data_worker)
-        self.pending: dict[int, concurrent.futures.Future] = {}
-
-    def get(self, step: int, batch: int, rank: int, world: int) -> torch.Tensor:
-        if step not in self.pending or self.tail != (batch, rank, world):
-            for future in self.pending.values():
-                future.cancel()
-            self.pending = {}
-            self.tail = (batch, rank, world)
-        for s in range(step, step + self.depth + 1):
-            if s not in self.pending:
-                self.pending[s] = self.pool.submit(batch_materials, *self.args, s, *self.tail,
-                                                   families=self.families)
-        return self.pending.pop(step).result()
-
-    def close(self) -> None:
-        for future in self.pending.values():
-            future.cancel()
-        self.pending = {}
-        self.pool.shutdown(wait=True, cancel_futures=True)
-
-
 def _world() -> tuple[int, int]:
     if dist.is_available() and dist.is_initialized():
         return dist.get_rank(), dist.get_world_size()
@@ -385,7 +338,9 @@ class Trainer:
             self.critic_ddp = DDP(self.critic, device_ids=ids) if self.critic else None
             self.pattern_ddp = DDP(self.pattern_module, device_ids=ids) if self.learned else None
         self.net_train = torch.compile(self.net_ddp) if config.compile else self.net_ddp
-        self.prefetcher = None
+        self.batches = BatchSpec(config.data, config.size, config.seed, config.batch, self.rank, self.world,
+                                 config.families)
+        self.loader = None  # the data workers' BatchLoader, started by the first batch
         self.opt_net = torch.optim.Adam(self.net.parameters(), lr=config.lr, betas=(0.9, 0.9))
         self.opt_pattern = (torch.optim.Adam(self.pattern_module.parameters(), lr=config.pattern_lr)
                             if self.learned else None)
@@ -406,18 +361,19 @@ class Trainer:
             return self.pattern_module().detach().cpu().clone() if self.learned else self.fixed.clone()
 
     def batch_materials(self, step: int) -> torch.Tensor:
-        c = self.config
-        if c.data_workers:
-            if self.prefetcher is None:
-                self.prefetcher = BatchPrefetcher(c.data_workers, (c.data, c.size, c.seed), families=c.families)
-            return self.prefetcher.get(step, c.batch, self.rank, self.world)
-        return batch_materials(c.data, c.size, c.seed, step, c.batch, self.rank, self.world, c.families)
+        """The host materials of ``step`` (:func:`batch_materials`), from the data workers if any."""
+        if not self.config.workers:
+            return self.batches.materials(step)
+        if self.loader is None:
+            self.loader = BatchLoader(self.batches, self.config.steps, self.config.workers,
+                                      pin_memory=self.device.type == "cuda")
+        return self.loader.get(step)
 
     def close(self) -> None:
         """Stop the data workers, if any (a later step starts them again)."""
-        if self.prefetcher is not None:
-            self.prefetcher.close()
-            self.prefetcher = None
+        if self.loader is not None:
+            self.loader.close()
+            self.loader = None
 
     def net_input(self, image: torch.Tensor) -> torch.Tensor:
         return image.contiguous(memory_format=self.memory_format)
@@ -492,7 +448,7 @@ class Trainer:
                 p.requires_grad_(False)
         total, terms = losses.generator_loss(self.critic_ddp, image, pred, maps, c.pixel_weight,
                                              c.adversarial_weight if self.critic is not None else 0.0,
-                                             c.normal_loss, c.loss_balance)
+                                             c.normal_loss, c.loss_balance, c.map_loss)
         if c.render_loss_weight:
             rendering = losses.rendering_loss(pred, host_maps, pattern, self.step_setup(step), self.net.input_scale,
                                               staging=self.staging)
@@ -603,16 +559,6 @@ def process_group_backend(device: torch.device) -> str:
     return "nccl" if device.type == "cuda" else "gloo"
 
 
-class _StripSource:
-    """Training materials from a Deschaintre-layout folder, indexed like procedural seeds."""
-
-    def __init__(self, dataset) -> None:
-        self.dataset = dataset
-
-    def materials(self, seeds: list[int]) -> torch.Tensor:
-        return torch.stack([self.dataset[s % len(self.dataset)][1] for s in seeds])
-
-
 def _truncate_csv(path: Path, step: int) -> None:
     """Drop rows logged after ``step`` (a resumed run rewrites them)."""
     if not path.exists():
@@ -713,5 +659,5 @@ def timing_split(trainer: Trainer) -> dict[str, float]:
     return {k: v / steps for k, v in trainer.timing.items()}
 
 
-__all__ = ["TrainConfig", "load_config", "train", "Trainer", "timing_split", "batch_materials", "BatchPrefetcher",
+__all__ = ["TrainConfig", "load_config", "train", "Trainer", "timing_split", "batch_materials", "batch_seeds",
            "process_group_backend"]

@@ -148,6 +148,37 @@ def test_l2_normal_term_is_the_weighted_squared_error_of_the_encoded_normals():
         generator_loss(None, torch.zeros(2, 3, 8, 8), pred, target, normal_loss="huber")
 
 
+def test_l2_map_loss_squares_the_other_maps_and_its_optimum_is_the_mean_not_the_median():
+    from reconstruct.encoding import MAP_SLICES, srgb_to_linear
+    from reconstruct.losses import MAP_L2_WEIGHT, generator_loss, map_terms
+
+    target = random_svbrdf(2, 8, 8, 5)
+    pred = random_svbrdf(2, 8, 8, 6)
+    l1 = map_terms(pred, target)
+    l2 = map_terms(pred, target, map_loss="l2")
+    err = encode_svbrdf(pred) - encode_svbrdf(target)
+    assert l2["normal"] == l1["normal"]
+    for name in ("diffuse", "roughness", "specular"):
+        expected = MAP_L2_WEIGHT * (err[:, MAP_SLICES[name]] ** 2).mean()
+        assert torch.isclose(l2[name], expected, rtol=1e-5)
+    # A specular albedo that is 0.9 on three materials in four and 0.1 on the rest (encoded): the
+    # squared error's best constant is their mean, the absolute error's their median.
+    truth = target[:1].repeat(4, 1, 1, 1)
+    truth[:, MAP_SLICES["specular"]] = srgb_to_linear(torch.tensor([0.9, 0.9, 0.9, 0.1])).view(4, 1, 1, 1)
+    best = {}
+    for loss in ("l1", "l2"):
+        candidates = torch.linspace(0.05, 0.95, 91)
+        values = []
+        for c in candidates:
+            guess = truth.clone()
+            guess[:, MAP_SLICES["specular"]] = srgb_to_linear(c)
+            values.append(map_terms(guess, truth, map_loss=loss)["specular"].item())
+        best[loss] = float(candidates[int(torch.tensor(values).argmin())])
+    assert abs(best["l2"] - 0.7) < 0.011 and abs(best["l1"] - 0.9) < 0.011
+    with pytest.raises(ValueError, match="map_loss"):
+        generator_loss(None, torch.zeros(2, 3, 8, 8), pred, target, map_loss="huber")
+
+
 def test_log_balance_weighs_each_map_by_its_inverse_error():
     from reconstruct.losses import LOG_BALANCE_FLOOR, combine_terms, map_terms
 

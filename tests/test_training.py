@@ -163,7 +163,7 @@ def test_shipped_and_ablation_configs_keep_every_lever_off(tmp_path):
     defaults = training.TrainConfig()
     for name in ("shipped.toml", "ablation.toml"):
         config = training.load_config(ROOT / "configs" / name, {"out": str(tmp_path)})
-        for key in ("loss_balance", "render_loss_weight", "channels_last", "compile", "data_workers"):
+        for key in ("loss_balance", "map_loss", "render_loss_weight", "channels_last", "compile", "data_workers"):
             assert getattr(config, key) == getattr(defaults, key), (name, key)
         for key in ("normal_output", "upsample_init", "global_track"):
             assert config.network[key] == defaults.network[key], (name, key)
@@ -194,7 +194,7 @@ def test_worker_batches_are_the_in_process_batches_and_resume_stays_exact(tmp_pa
 def test_every_lever_on_trains_and_logs_the_rendering_loss(tmp_path):
     network = {**TINY_NET, "normal_output": "height", "upsample_init": "icnr", "global_track": True}
     config = tiny_config(tmp_path, 2, network=network, channels_last=True, loss_balance="log",
-                         render_loss_weight=0.5, critic=False)
+                         map_loss="l2", render_loss_weight=0.5, critic=False)
     trainer = training.Trainer(config)
     before = {k: v.clone() for k, v in trainer.net.state_dict().items()}
     assert trainer.net.intro.weight.is_contiguous(memory_format=torch.channels_last)
@@ -238,6 +238,7 @@ def test_families_choose_the_training_materials_and_the_workers_follow(tmp_path)
     ({"data_workers": -1}, "data_workers"), ({"render_loss_weight": -1.0}, "render_loss_weight"),
     ({"render_loss_weight": 1.0, "pattern": "point"}, "render_loss_weight"),
     ({"loss_balance": "equal"}, "loss_balance"), ({"network": {"normal_output": "free"}}, "normal_output"),
+    ({"map_loss": "huber"}, "map_loss"),
 ])
 def test_bad_lever_values_are_input_errors(tmp_path, bad, message):
     with pytest.raises(InputError, match=message):
