@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -53,6 +54,9 @@ __all__ = [
     "resample_area",
     "tile_starts",
     "blend_weights",
+    "Tile",
+    "tile_layout",
+    "TileBlend",
     "predict_tiled",
     "predict_maps",
     "training_size",
@@ -117,6 +121,58 @@ def blend_weights(starts: list[int], tile: int) -> list[np.ndarray]:
     return weights
 
 
+class Tile(NamedTuple):
+    """One tile of :func:`tile_layout`: its window ``[top, top + size) x [left, left + size)``
+    and its blending weights ``[size, size]`` (float64)."""
+
+    top: int
+    left: int
+    size: int
+    weight: torch.Tensor
+
+    @property
+    def window(self) -> tuple[slice, slice]:
+        """The (rows, columns) slices of the tile in the image."""
+        return slice(self.top, self.top + self.size), slice(self.left, self.left + self.size)
+
+
+def tile_layout(size: int, tile: int, overlap: int | None = None) -> list[Tile]:
+    """The tiles of an ``size x size`` image as :func:`predict_tiled` runs them, in its order (row
+    by row): ``tile x tile`` windows overlapping by ``overlap`` pixels (default
+    :data:`DEFAULT_OVERLAP_FRACTION` of a tile), with separable weights that add up to 1 at every
+    pixel. An image no larger than ``tile`` is one tile of weight 1."""
+    if size <= tile:
+        return [Tile(0, 0, size, torch.ones(size, size, dtype=torch.float64))]
+    overlap = round(DEFAULT_OVERLAP_FRACTION * tile) if overlap is None else overlap
+    starts = tile_starts(size, tile, overlap)
+    weights = blend_weights(starts, tile)
+    return [Tile(top, left, tile, torch.from_numpy(np.outer(wy, wx)))
+            for top, wy in zip(starts, weights, strict=True) for left, wx in zip(starts, weights, strict=True)]
+
+
+class TileBlend:
+    """The blend of per-tile outputs ``[B, C, t, t]`` over an ``size x size`` image with the tiles'
+    weights (:func:`tile_layout`), accumulated in float64: :meth:`add` each tile's output,
+    :meth:`result` the blend (no renormalisation of normals)."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self.out: torch.Tensor | None = None
+        self.total = torch.zeros(size, size, dtype=torch.float64)
+
+    def add(self, tile: Tile, maps: torch.Tensor) -> None:
+        window = tile.window
+        if self.out is None:
+            self.out = torch.zeros(maps.shape[0], maps.shape[1], self.size, self.size, dtype=torch.float64)
+        self.out[..., window[0], window[1]] += maps.double() * tile.weight
+        self.total[window] += tile.weight
+
+    def result(self, dtype: torch.dtype) -> torch.Tensor:
+        assert self.out is not None, "TileBlend.result: no tile added"
+        # The weights are a partition of unity already; dividing removes the rounding residue.
+        return (self.out / self.total).to(dtype)
+
+
 def predict_tiled(predict: TileFunction, image: torch.Tensor, tile: int, overlap: int | None = None,
                   progress: Callable[[int, int], None] | None = None) -> torch.Tensor:
     """Run ``predict`` on overlapping ``tile x tile`` windows of ``image [1, 3, S, S]`` and blend.
@@ -135,27 +191,14 @@ def predict_tiled(predict: TileFunction, image: torch.Tensor, tile: int, overlap
         if progress:
             progress(1, 1)
         return out
-    overlap = round(DEFAULT_OVERLAP_FRACTION * tile) if overlap is None else overlap
-    starts = tile_starts(size, tile, overlap)
-    weights = blend_weights(starts, tile)
-    out: torch.Tensor | None = None
-    total = torch.zeros(size, size, dtype=torch.float64)
-    done = 0
-    for top, wy in zip(starts, weights, strict=True):
-        for left, wx in zip(starts, weights, strict=True):
-            window = (slice(top, top + tile), slice(left, left + tile))
-            maps = predict(image[..., window[0], window[1]], grid[:, window[0], window[1]])
-            w2 = torch.from_numpy(np.outer(wy, wx))
-            if out is None:
-                out = torch.zeros(1, maps.shape[1], size, size, dtype=torch.float64)
-            out[..., window[0], window[1]] += maps.double() * w2
-            total[window] += w2
-            done += 1
-            if progress:
-                progress(done, len(starts) ** 2)
-    assert out is not None
-    # The weights are a partition of unity already; dividing removes the rounding residue.
-    return (out / total).to(image.dtype)
+    layout = tile_layout(size, tile, overlap)
+    blend = TileBlend(size)
+    for done, t in enumerate(layout, 1):
+        window = t.window
+        blend.add(t, predict(image[..., window[0], window[1]], grid[:, window[0], window[1]]))
+        if progress:
+            progress(done, len(layout))
+    return blend.result(image.dtype)
 
 
 def training_size(model) -> int:
