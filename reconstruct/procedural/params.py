@@ -79,3 +79,7 @@ METAL_F0_PRESETS = (
 )
 
 Array = np.ndarray
+
+# What ``reconstruct.procedural`` re-exports (``from .params import *``): every number above, and
+# Array; written once here, by rule, so that a new constant needs no second list.
+__all__ = sorted(name for name in dict(globals()) if name.isupper()) + ["Array"]
