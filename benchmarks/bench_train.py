@@ -9,7 +9,7 @@ trainer's own split (data, renderer, network, critic) puts the renderer's backwa
 batch. The last column is the paper's schedule (400,000 iterations, Sec. 4.1) at the measured rate.
 
 The throughput levers of ``svbrdf-train`` (``threads``, ``channels_last``, ``compile``,
-``data_workers``; none changes what a step computes) are timed side by side at the shipped config:
+``workers``; none changes what a step computes) are timed side by side at the shipped config:
 one trainer per combination, all built first, then ``--rounds`` rounds in which each trainer runs
 a block of ``--block`` consecutive steps, timing all but the first of each block (whose batch a
 data worker made while another trainer ran). Interleaving puts every variant under the same
@@ -55,10 +55,10 @@ LEVERS = [
     ("threads 1", {"threads": 1}),
     ("channels_last", {"channels_last": True}),
     ("threads 1, channels_last", {"threads": 1, "channels_last": True}),
-    ("threads 1, channels_last, data_workers 1", {"threads": 1, "channels_last": True, "data_workers": 1}),
+    ("threads 1, channels_last, workers 1", {"threads": 1, "channels_last": True, "workers": 1}),
     ("threads 1, channels_last, compile", {"threads": 1, "channels_last": True, "compile": True}),
-    ("threads 1, channels_last, compile, data_workers 1",
-     {"threads": 1, "channels_last": True, "compile": True, "data_workers": 1}),
+    ("threads 1, channels_last, compile, workers 1",
+     {"threads": 1, "channels_last": True, "compile": True, "workers": 1}),
 ]
 # OpenMP's wait policy is read when torch loads, so it is compared across processes: each round
 # starts one child per variant (environment, config changes), alternately.

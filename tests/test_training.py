@@ -163,32 +163,85 @@ def test_shipped_and_ablation_configs_keep_every_lever_off(tmp_path):
     defaults = training.TrainConfig()
     for name in ("shipped.toml", "ablation.toml"):
         config = training.load_config(ROOT / "configs" / name, {"out": str(tmp_path)})
-        for key in ("loss_balance", "map_loss", "render_loss_weight", "channels_last", "compile", "data_workers"):
+        for key in ("loss_balance", "map_loss", "render_loss_weight", "channels_last", "compile",
+                    "workers"):
             assert getattr(config, key) == getattr(defaults, key), (name, key)
         for key in ("normal_output", "upsample_init", "global_track"):
             assert config.network[key] == defaults.network[key], (name, key)
     assert (defaults.loss_balance, defaults.render_loss_weight, defaults.channels_last, defaults.compile,
-            defaults.data_workers) == ("none", 0.0, False, False, 0)
+            defaults.workers) == ("none", 0.0, False, False, 0)
 
 
-def test_worker_batches_are_the_in_process_batches_and_resume_stays_exact(tmp_path):
-    prefetcher = training.BatchPrefetcher(1, ("procedural", 16, 0))
-    try:
-        for step in (0, 1, 2, 7, 8):  # 7: a step it did not queue, as after a resume
-            assert torch.equal(prefetcher.get(step, 4, 0, 1), training.batch_materials("procedural", 16, 0, step, 4))
-        assert sorted(prefetcher.pending) == [9, 10]  # depth 2 per worker, queued ahead
-    finally:
-        prefetcher.close()
+class _StopAt(Exception):
+    pass
+
+
+def _stop_at(step: int):
+    def progress(done: int, total: int, row: dict) -> None:
+        if done == step:
+            raise _StopAt(step)
+    return progress
+
+
+def test_zero_and_two_workers_give_the_same_batches_from_any_step(tmp_path):
+    from reconstruct.data_loading import BatchLoader, BatchSpec
+
+    for data in ("procedural", str(_strip_folder(tmp_path, 24))):
+        spec = BatchSpec(data, 16, 0, 4, rank=1, world=2, families="v2")
+        loader = BatchLoader(spec, 12, workers=2)
+        try:
+            # 5..8 from the loader's start, then a jump back (as a benchmark or a resume asks), then
+            # the run's last step and one past it (made in this process)
+            for step in (5, 6, 7, 8, 2, 3, 11, 12):
+                batch = loader.get(step)
+                assert batch.shape == (2, 10, 16, 16)
+                assert torch.equal(batch, training.batch_materials(data, 16, 0, step, 4, 1, 2, "v2")), (data, step)
+            workers = loader.loader._iterator._workers
+            assert len(workers) == 2 and all(w.is_alive() for w in workers)
+        finally:
+            loader.close()
+        assert not any(w.is_alive() for w in workers)
+    assert not torch.equal(training.batch_materials("procedural", 16, 0, 5, 4, 0, 2, "v2"),
+                           training.batch_materials("procedural", 16, 0, 5, 4, 1, 2, "v2"))  # ranks differ
+
+
+def _strip_folder(tmp_path: Path, size: int) -> Path:
+    from reconstruct import procedural
+    from reconstruct.deschaintre import write_strip
+
+    folder = tmp_path / "strips"
+    folder.mkdir()
+    for k in range(3):
+        write_strip(folder / f"{k:03d}.png", torch.full((3, size, size), 0.5), procedural.generate(k, size))
+    return folder
+
+
+def test_resume_stays_exact_with_two_workers_stopped_inside_the_loader(tmp_path):
     plain = training.train(tiny_config(tmp_path / "plain", 4))
-    straight = training.train(tiny_config(tmp_path / "straight", 4, data_workers=1))
-    training.train(tiny_config(tmp_path / "resumed", 2, data_workers=1))
-    resumed = training.train(tiny_config(tmp_path / "resumed", 4, data_workers=1), resume=True)
-    assert straight.prefetcher is None  # closed at the end of train()
-    logs = [[r[:5] for r in read_log(tmp_path / name)] for name in ("plain", "straight", "resumed")]
-    assert logs[0] == logs[1] == logs[2]
+    # stopped after step 3 (checkpoint at 2) with the last step's batch queued in the workers, resumed at 2
+    with pytest.raises(_StopAt):
+        training.train(tiny_config(tmp_path / "resumed", 4, workers=2), progress=_stop_at(3))
+    resumed = training.train(tiny_config(tmp_path / "resumed", 4, workers=2), resume=True)
+    assert resumed.loader is None  # closed at the end of train()
+    logs = [[r[:5] for r in read_log(tmp_path / name)] for name in ("plain", "resumed")]
+    assert logs[0] == logs[1] and [int(r[0]) for r in logs[1]] == [1, 2, 3, 4]
     for key, value in plain.net.state_dict().items():
-        assert torch.equal(value, straight.net.state_dict()[key]), key
         assert torch.equal(value, resumed.net.state_dict()[key]), key
+    assert torch.equal(plain.current_pattern(), resumed.current_pattern())
+
+
+def test_data_workers_is_the_former_name_of_workers(tmp_path):
+    path = tmp_path / "old.toml"
+    path.write_text("data_workers = 3\n")
+    config = training.load_config(path)
+    assert config.workers == 3 and "data_workers" not in config.to_toml()
+    assert training.load_config(path, {"workers": 1}).workers == 1  # an override wins over the file
+    assert training.load_config(None, {"data_workers": 2}).workers == 2
+    path.write_text("data_workers = 3\nworkers = 3\n")
+    with pytest.raises(InputError, match="former name"):
+        training.load_config(path)
+    shipped_v2 = training.load_config(ROOT / "configs" / "shipped_v2.toml")  # says data_workers = 1
+    assert shipped_v2.workers == 1
 
 
 def test_every_lever_on_trains_and_logs_the_rendering_loss(tmp_path):
@@ -213,7 +266,7 @@ def test_every_lever_on_trains_and_logs_the_rendering_loss(tmp_path):
     assert model.net.config()["normal_output"] == "height" and model.net.global_in is not None
 
 
-def test_families_choose_the_training_materials_and_the_workers_follow(tmp_path):
+def test_families_choose_the_training_materials(tmp_path):
     from reconstruct import procedural
 
     seeds = training.batch_seeds(3, 6)
@@ -224,18 +277,14 @@ def test_families_choose_the_training_materials_and_the_workers_follow(tmp_path)
     # the v2 mix keeps v1's material wherever a seed draws the classic family, and only there
     same = [torch.equal(a, b) for a, b in zip(v1, v2, strict=True)]
     assert same == [procedural.draw_family(s, "v2") == "classic" for s in seeds] and not all(same)
-    prefetcher = training.BatchPrefetcher(1, ("procedural", 16, 0), families="v2")
-    try:
-        assert torch.equal(prefetcher.get(3, 6, 0, 1), v2)
-    finally:
-        prefetcher.close()
     trainer = training.Trainer(tiny_config(tmp_path, 1, families="v2"))
     assert torch.equal(trainer.batch_materials(0), training.batch_materials("procedural", 16, 0, 0, 2, families="v2"))
 
 
 @pytest.mark.parametrize("bad, message", [
     ({"families": "v3"}, "families"),
-    ({"data_workers": -1}, "data_workers"), ({"render_loss_weight": -1.0}, "render_loss_weight"),
+    ({"workers": -1}, "workers"), ({"data_workers": -1}, "workers"),
+    ({"render_loss_weight": -1.0}, "render_loss_weight"),
     ({"render_loss_weight": 1.0, "pattern": "point"}, "render_loss_weight"),
     ({"loss_balance": "equal"}, "loss_balance"), ({"network": {"normal_output": "free"}}, "normal_output"),
     ({"map_loss": "huber"}, "map_loss"),
