@@ -12,9 +12,10 @@ host wall time per phase (data, renderer, staging, network, critic); the loss te
 calls synchronise the GPU inside the network and critic phases, so queued GPU work is charged
 to the phase that waits for it. The renderer is the OpenCL op on the host's OpenCL device (PoCL, or
 the one ``LTCRENDER_DEVICE`` names, e.g. the GPU's vendor ICD), staged across explicitly; the
-torch oracle (``ltcrender.torch_ltc.render_torch``) is not a path yet, since it builds its geometry
-as CPU tensors. The materials come from ``--data-workers`` processes (4 by default: a GPU host has
-the cores, and the batches are the same for any number).
+torch oracle (``ltcrender.torch_ltc.render_torch``) makes its tensors on the pattern's device, but
+the trainer has no setting that renders with it yet, so it is not timed here. The materials come
+from ``--workers`` ``torch.utils.data`` processes (4 by default: a GPU host has the cores, and the
+batches are the same for any number).
 """
 
 from __future__ import annotations
@@ -107,17 +108,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--minutes", type=float, default=4.0, help="stop the timed steps after this long (default 4)")
     p.add_argument("--device", default="cuda", help="cuda or cuda:N (default cuda)")
     p.add_argument("--amp", action="store_true", help="bf16 autocast (the config's amp otherwise)")
-    p.add_argument("--data-workers", type=int, default=4,
-                   help="processes making the batches' materials (default 4; the batches are the same for any number)")
+    p.add_argument("--workers", "--data-workers", dest="workers", type=int, default=4,
+                   help="data worker processes (default 4; the batches are the same for any number)")
     p.add_argument("--write", action="store_true", help="write the report into BENCHMARKS.md")
     args = p.parse_args(argv)
-    if args.steps < 1 or args.warmup < 0 or args.minutes <= 0 or args.data_workers < 0:
-        p.error("--steps must be >= 1, --warmup >= 0, --minutes > 0 and --data-workers >= 0")
+    if args.steps < 1 or args.warmup < 0 or args.minutes <= 0 or args.workers < 0:
+        p.error("--steps must be >= 1, --warmup >= 0, --minutes > 0 and --workers >= 0")
     if not torch.cuda.is_available():
         print(NO_GPU_LINE)
         return 0
     with tempfile.TemporaryDirectory() as out:
-        overrides = {"out": out, "device": args.device, "data_workers": args.data_workers}
+        overrides = {"out": out, "device": args.device, "workers": args.workers}
         if args.amp:
             overrides["amp"] = True
         config = training.load_config(args.config, overrides)
