@@ -19,8 +19,18 @@ OpenMP's wait policy (``OMP_WAIT_POLICY``, read when torch loads) and the thread
 across processes instead: ``--omp-rounds`` rounds, each starting one child process per variant.
 Writes the ``<!-- train -->`` and ``<!-- train-levers -->`` sections of BENCHMARKS.md.
 
+``--part compare --other PATH`` times the shipped config's step in two checkouts side by side (e.g.
+a ``git worktree`` of an older commit against this one, ``--this PATH`` to name another): each of
+``--rounds`` rounds starts one child process per checkout and thread count of
+``--compare-threads``, in alternating order, each running the same code (:data:`COMPARE_CHILD`)
+against its checkout's modules: ``--warmup`` untimed steps, then ``--block`` timed ones, with
+their losses (equal losses say both checkouts computed the same steps). It reports the median step
+per checkout and the median of the per-round ratios, and writes the ``<!-- train-compare -->``
+section.
+
     python benchmarks/bench_train.py [--steps 6] [--warmup 2] [--threads 2] [--rounds 4] [--block 3]
     python benchmarks/bench_train.py --part levers      # the levers' table alone
+    git worktree add /tmp/old SHA && python benchmarks/bench_train.py --part compare --other /tmp/old
 """
 
 from __future__ import annotations
@@ -214,6 +224,96 @@ def levers_lines(rows: list[tuple[str, dict]], args, load: str) -> list[str]:
     return lines
 
 
+# The timed block of ``--part compare``, run by ``python -c`` in each checkout with that checkout's
+# modules first on sys.path; it uses only what every version of the trainer has.
+COMPARE_CHILD = r"""
+import json, os, sys, tempfile, time
+tree, config_path = sys.argv[1], sys.argv[2]
+threads, warmup, block = (int(a) for a in sys.argv[3:6])
+sys.path.insert(0, tree)
+import torch
+torch.set_num_threads(threads)
+from reconstruct import training
+with tempfile.TemporaryDirectory() as out:
+    config = training.load_config(config_path, {"out": out, "threads": threads})
+    trainer = training.Trainer(config)
+    for _ in range(warmup):
+        trainer.train_step()
+    times, losses = [], []
+    for _ in range(block):
+        start = time.perf_counter()
+        row = trainer.train_step()
+        times.append(time.perf_counter() - start)
+        losses.append(row["loss"])
+print(json.dumps({"module": os.path.realpath(training.__file__), "times": times, "losses": losses}))
+"""
+
+
+def tree_commit(tree: Path) -> str:
+    """The short commit of checkout ``tree``, with ``+changes`` when its tracked files differ from it."""
+    import subprocess
+
+    sha = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], capture_output=True,
+                         text=True, check=True).stdout.strip()
+    dirty = subprocess.run(["git", "-C", str(tree), "diff", "--quiet", "HEAD", "--"], capture_output=True).returncode
+    return sha + (" +changes" if dirty else "")
+
+
+def measure_compare(args) -> dict:
+    """Step times and losses of each (checkout, threads) of ``--part compare`` (module docstring)."""
+    import json
+    import subprocess
+
+    trees = {"before": args.other.resolve(), "after": args.this.resolve()}
+    runs = {(name, t): [] for t in args.compare_threads for name in trees}
+    losses: dict[tuple, list] = {}
+    config = args.config.resolve()
+    for r in range(args.rounds):
+        for t in args.compare_threads:
+            for name in (("before", "after") if r % 2 == 0 else ("after", "before")):
+                tree = trees[name]
+                cmd = [sys.executable, "-c", COMPARE_CHILD, str(tree), str(config), str(t), str(args.warmup),
+                       str(args.block)]
+                env = {**os.environ, "PYTHONPATH": str(tree)}
+                out = subprocess.run(cmd, cwd=tree, env=env, capture_output=True, text=True, check=True).stdout
+                result = json.loads(out.strip().splitlines()[-1])
+                if not Path(result["module"]).is_relative_to(tree):
+                    raise SystemExit(f"compare: the child in {tree} imported {result['module']}")
+                runs[(name, t)].append(result["times"])
+                losses.setdefault((name, t), result["losses"])
+                print(f"round {r + 1}, threads {t}, {name}: median {statistics.median(result['times']):.3f} s/step",
+                      flush=True)
+    return {"trees": trees, "runs": runs, "losses": losses}
+
+
+def compare_lines(result: dict, args, load_start: str, load_end: str) -> list[str]:
+    trees = result["trees"]
+    before, after = tree_commit(trees["before"]), tree_commit(trees["after"])
+    lines = ["### The CPU step before and after, side by side", "",
+             f"Command: `python benchmarks/bench_train.py --part compare --other OLD --rounds {args.rounds} "
+             f"--block {args.block} --warmup {args.warmup} --compare-threads "
+             f"{' '.join(str(t) for t in args.compare_threads)}` with OLD a `git worktree` of `{before}` "
+             f"(before) and this checkout at `{after}` (after); config `{os.path.relpath(args.config, ROOT)}` with "
+             f"`threads` set per row. Each of {args.rounds} rounds starts one child process per checkout and "
+             "thread count, in alternating order, each timing "
+             f"{args.block} steps after {args.warmup} untimed ones. Medians and ranges over all timed steps; "
+             "the ratio is the median of the rounds' after / before ratios of their median steps. Load "
+             f"average at the start {load_start}, at the end {load_end}.", "",
+             "| threads | before: s / step (median) | range | after: s / step (median) | range | "
+             "after / before (median of rounds) | rounds' ratios | same losses |",
+             "|---|---|---|---|---|---|---|---|"]
+    for t in args.compare_threads:
+        b, a = result["runs"][("before", t)], result["runs"][("after", t)]
+        flat_b, flat_a = [x for r in b for x in r], [x for r in a for x in r]
+        ratios = [statistics.median(ra) / statistics.median(rb) for ra, rb in zip(a, b, strict=True)]
+        same = result["losses"][("before", t)] == result["losses"][("after", t)]
+        lines.append(f"| {t} | {statistics.median(flat_b):.3f} | {min(flat_b):.3f} to {max(flat_b):.3f} | "
+                     f"{statistics.median(flat_a):.3f} | {min(flat_a):.3f} to {max(flat_a):.3f} | "
+                     f"{statistics.median(ratios):.3f} | {min(ratios):.3f} to {max(ratios):.3f} | "
+                     f"{'yes' if same else 'no'} |")
+    return lines
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--config", type=Path, default=ROOT / "configs" / "shipped.toml")
@@ -222,7 +322,11 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=2, help="torch threads (PoCL uses every core)")
     p.add_argument("--rounds", type=int, default=4, help="interleaved rounds of the levers' comparison")
     p.add_argument("--block", type=int, default=3, help="consecutive steps per trainer and round")
-    p.add_argument("--part", choices=("all", "levers", "settings"), default="all")
+    p.add_argument("--part", choices=("all", "levers", "settings", "compare"), default="all")
+    p.add_argument("--other", type=Path, help="--part compare: the checkout to compare with (before)")
+    p.add_argument("--this", type=Path, default=ROOT, help="--part compare: the checkout after (default: this one)")
+    p.add_argument("--compare-threads", type=int, nargs="+", default=[2, 1],
+                   help="--part compare: torch thread counts to time (default 2 1)")
     p.add_argument("--print-only", action="store_true", help="print the tables, leave BENCHMARKS.md alone")
     p.add_argument("--omp-rounds", type=int, default=3, help="rounds of the wait-policy comparison (0: none)")
     p.add_argument("--child", help=argparse.SUPPRESS)  # JSON config changes: time steps, print them
@@ -233,6 +337,16 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             config = load_config(args.config, {"out": tmp, **json.loads(args.child)})
             print(json.dumps(child_steps(config, args.block, args.warmup, args.threads)))
+        return
+    if args.part == "compare":
+        if args.other is None or not (args.other / "reconstruct" / "training.py").is_file():
+            p.error("--part compare needs --other PATH, a checkout of this project")
+        load_start = " ".join(f"{x:.2f}" for x in os.getloadavg())
+        result = measure_compare(args)
+        text = "\n".join(compare_lines(result, args, load_start, " ".join(f"{x:.2f}" for x in os.getloadavg())))
+        print(text)
+        if not args.print_only:
+            write_section(ROOT / "BENCHMARKS.md", "train-compare", text)
         return
     torch.set_num_threads(args.threads)
     rows, lever_rows, omp_rows = [], [], []
