@@ -196,3 +196,18 @@ def test_checkpoint_written_on_cuda_loads_on_the_cpu_and_resumes_exactly_on_cuda
     on_cpu.load_checkpoint(tmp_path / "b" / "checkpoint.pt")
     for key, value in resumed.net.state_dict().items():
         assert torch.equal(value.cpu(), on_cpu.net.state_dict()[key]), key
+
+
+@pytest.mark.gpu
+@needs_cuda
+def test_data_workers_on_cuda_hand_over_pinned_batches_equal_to_the_in_process_ones(tmp_path):
+    plain = training.Trainer(tiny_config(tmp_path / "a", 4, device="cuda"))
+    loaded = training.Trainer(tiny_config(tmp_path / "b", 4, device="cuda", workers=2))
+    try:
+        for step in (0, 1, 2, 0):
+            batch = loaded.batch_materials(step)
+            assert batch.is_pinned() and torch.equal(batch, plain.batch_materials(step)), step
+        row = loaded.train_step()  # step 0 again, from a pinned batch through the staging
+        assert row["loss"] > 0
+    finally:
+        loaded.close()
