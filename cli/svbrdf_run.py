@@ -38,7 +38,9 @@ Refinement: --refine [STEPS] fits the network's maps to the photo by inverse ren
 online renderer's gradient with respect to the maps), keeping them near the prediction and
 smooth, with unknown colour gains for the exposure and white balance and clipped pixels masked
 (reconstruct/refine.py says how); the re-render error before and after goes into summary.png.
---refine 0 is no refinement.
+--refine 0 is no refinement. A sample above 1024 x 1024 pixels (or any, with --refine-tiles) is
+refined on the tiles the network ran on, blended alike, with STEPS and the time limit shared
+among them.
 
 Writes normal.png diffuse.png roughness.png specular.png maps.exr rerender.png relit.png
 summary.png material.mtlx into --out.
@@ -70,6 +72,8 @@ def build_parser() -> Parser:
                    help="refine the maps against the photo for STEPS steps (200 without a number; default 0: none)")
     p.add_argument("--refine-time", type=positive_float, metavar="SECONDS",
                    help="time limit of the refinement (default 30)")
+    p.add_argument("--refine-tiles", action="store_true",
+                   help="refine tile by tile on the inference's tiles (default: only a sample above 1024 x 1024)")
     return p
 
 
@@ -91,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         options = RunOptions(mode=mode, screen=args.screen, distance=args.distance, gap=args.gap,
                              fov_deg=args.fov, crop=args.crop, exposure=args.exposure,
                              white_balance=args.white_balance, size=args.size, force=args.force,
-                             refine=REFINE_STEPS if args.refine == -1 else args.refine, refine_time=args.refine_time)
+                             refine=REFINE_STEPS if args.refine == -1 else args.refine, refine_time=args.refine_time,
+                             refine_tiles=True if args.refine_tiles else None)
         result = run_photo(args.photo, out, model, options, log=lambda line: print(line, file=sys.stderr))
         for note in result.notes:
             print(note, file=sys.stderr)

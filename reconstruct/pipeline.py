@@ -4,7 +4,8 @@ Stages: *decode* (read and linearise the photo), *detection* (find the sample: F
 marker frame or a hand crop; check the capture geometry against the model's), *inference*
 (rectify, expose, white-balance, run the network, tiled above its resolution), *refinement*
 (with ``RunOptions.refine`` steps: ``reconstruct.refine`` fits the maps to the rectified crop
-through the renderer's backward, the whole sample at once at the output size; pixels clipped in
+through the renderer's backward at the output size: the whole sample at once, or tile by tile on
+the inference's tiles, blended alike, for a sample too large to refine at once; pixels clipped in
 an 8/16-bit photo are masked) and *writing* (the maps and the pictures of
 ``reconstruct.exports``). Nothing is written before the last stage,
 and a failure there removes what was written, so a failed run leaves the output folder as it was.
@@ -52,6 +53,7 @@ class RunOptions:
     force: bool = False
     refine: int = 0  # refinement steps (0: none)
     refine_time: float | None = None  # its time limit in seconds (None: reconstruct.refine's default)
+    refine_tiles: bool | None = None  # refine on the inference's tiles (None: above refine.WHOLE_MAX_PIXELS only)
 
 
 @dataclass
@@ -204,26 +206,32 @@ def _naming(path: str) -> Iterator[None]:
 def _refine(svbrdf: torch.Tensor, crop: torch.Tensor, picture: photo_mod.Photo, homography: np.ndarray, size: int,
             model: ReconstructionModel, setup: CaptureSetup, options: RunOptions, notes: list[str],
             log: Callable[[str], None]) -> torch.Tensor:
-    """The refinement stage: the maps fitted to ``crop`` (module docstring), a note of the re-render
-    error before and after."""
-    from .refine import TIME_LIMIT_S, RefineOptions, clip_mask, refine
+    """The refinement stage: the maps fitted to ``crop`` (module docstring), the whole sample at
+    once, or on the tiles the network ran on (``options.refine_tiles``; by default where the whole
+    sample has more than ``refine.WHOLE_MAX_PIXELS`` pixels); a note of the re-render error before
+    and after."""
+    from .inference import training_size
+    from .refine import TIME_LIMIT_S, WHOLE_MAX_PIXELS, RefineOptions, clip_mask, refine_tiled
 
     mask = None
     if float(picture.linear.max()) <= 1.0:  # an integer format (or a float photo in its range): it clips at 1
         mask = clip_mask(photo_mod.rectify(picture.linear, homography, size)[None])
     every = max(1, options.refine // 10)
 
-    def progress(done: int, total: int, error: float) -> None:
+    def progress(done: int, total: int, error: float, tile: int, tiles: int) -> None:
         if done % every == 0 or done == total:
-            log(f"refinement: step {done}/{total}, re-render error {error:.4f}")
+            where = f"tile {tile}/{tiles}, " if tiles > 1 else ""
+            log(f"refinement: {where}step {done}/{total}, re-render error {error:.4f}")
 
     limit = TIME_LIMIT_S if options.refine_time is None else options.refine_time
-    result = refine(svbrdf, crop, model.pattern, setup, RefineOptions(steps=options.refine, time_limit=limit),
-                    mask=mask, progress=progress)
+    tiles = options.refine_tiles if options.refine_tiles is not None else size * size > WHOLE_MAX_PIXELS
+    result = refine_tiled(svbrdf, crop, model.pattern, setup, training_size(model) if tiles else size,
+                          RefineOptions(steps=options.refine, time_limit=limit), mask=mask, progress=progress)
     stop = f", stopped by the {limit:g} s time limit" if result.stopped == "time" else ""
     masked = f", {int((~mask).sum())} clipped pixels masked" if mask is not None and not mask.all() else ""
+    tiles = f" on {result.tiles} tiles" if result.tiles > 1 else ""
     notes.append(f"refinement: re-render error {float(result.error_before[0]):.4f} -> "
-                 f"{float(result.error_after[0]):.4f} ({result.steps} steps, {result.seconds:.1f} s{stop}; "
+                 f"{float(result.error_after[0]):.4f} ({result.steps} steps{tiles}, {result.seconds:.1f} s{stop}; "
                  "colour gains " + ", ".join(f"{g:.3f}" for g in result.gains[0].tolist()) + masked + ")")
     return result.svbrdf
 

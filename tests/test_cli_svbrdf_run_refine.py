@@ -67,3 +67,25 @@ def test_bad_refine_values_exit_2_with_one_line(capsys, tmp_path, args):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in err and args[0] in lines[0], err
     assert not (tmp_path / "o").exists()
+
+
+def test_tiled_size_refine_zero_is_no_refinement_and_steps_refine_per_tile(capsys, tmp_path):
+    """--size above the model's (128) and --refine-tiles: the refinement runs on the inference's 2 x 2
+    tiles."""
+    code, _, err = run(capsys, "--out", str(tmp_path / "plain"), "--size", "192")
+    assert code == 0, err
+    code, _, err = run(capsys, "--out", str(tmp_path / "zero"), "--size", "192", "--refine", "0", "--refine-tiles")
+    assert code == 0, err
+    assert "refinement" not in err
+    plain = load_material(tmp_path / "plain", source="exr")
+    assert torch.equal(load_material(tmp_path / "zero", source="exr"), plain)
+    code, _, err = run(capsys, "--out", str(tmp_path / "refined"), "--size", "192", "--refine", "18",
+                       "--refine-tiles")
+    assert code == 0, err
+    assert "refinement: tile 4/4, step 18/18" in err  # the progress lines name the tile
+    note = [line for line in err.splitlines() if line.startswith("refinement: re-render error")]
+    assert len(note) == 1 and "18 steps on 4 tiles" in note[0], err
+    before, after = (float(v) for v in note[0].split("error ")[1].split(" (")[0].split(" -> "))
+    assert after < before
+    refined = load_material(tmp_path / "refined", source="exr")
+    assert refined.shape == plain.shape == (10, 192, 192) and not torch.equal(refined, plain)

@@ -123,3 +123,95 @@ def test_bad_arguments_raise():
     gt = truth()
     with pytest.raises(ValueError, match="same size"):
         refine(gt, torch.zeros(2, 3, 16, 16), pattern(), SETUP)
+
+
+# --- tile by tile (refine_tiled): 64 x 64 maps on 32 x 32 tiles (3 x 3 tiles, 8 pixels' overlap) ---
+
+def test_a_window_renders_as_its_part_of_the_whole_sample():
+    from reconstruct.inference import tile_layout
+    from reconstruct.refine import window_setup
+
+    maps = truth((5,))
+    maps = torch.nn.functional.interpolate(maps, scale_factor=2, mode="bilinear", align_corners=False)
+    maps[:, 0:3] = torch.nn.functional.normalize(maps[:, 0:3], dim=1)
+    whole = render(maps, pattern(), SETUP)
+    layout = tile_layout(64, 32)
+    assert len(layout) == 9
+    for t in layout:
+        rows, cols = t.window
+        part = render(maps[..., rows, cols].contiguous(), pattern(), window_setup(SETUP, 64, t))
+        assert torch.allclose(part, whole[..., rows, cols], atol=1e-6, rtol=1e-5), (t.top, t.left)
+    # a window in the wrong place renders differently (the test can fail)
+    wrong = layout[0]._replace(left=32)
+    assert not torch.allclose(render(maps[..., :32, :32].contiguous(), pattern(), window_setup(SETUP, 64, wrong)),
+                              whole[..., :32, :32], atol=1e-3)
+
+
+def big(seeds=(3,)) -> torch.Tensor:
+    maps = generate_batch(list(seeds), 64)
+    maps[:, 3:10] = maps[:, 3:10].clamp(0.02, 0.98)
+    return maps
+
+
+def test_tiled_refinement_lowers_the_whole_rerender_error_within_its_budget():
+    from reconstruct.refine import refine_tiled
+
+    gt = big()
+    photo = render(gt, pattern(), SETUP) * torch.tensor([1.1, 1.0, 0.9])[None, :, None, None]
+    start = perturbed(gt)
+    calls = []
+    result = refine_tiled(start, photo, pattern(), SETUP, 32, RefineOptions(steps=180, time_limit=None),
+                          progress=lambda *c: calls.append(c))
+    assert result.tiles == 9 and result.steps == 180 and result.stopped == "steps"
+    assert [c[0] for c in calls] == list(range(1, 181)) and {c[1] for c in calls} == {180}
+    assert [c[3] for c in calls] == sorted(c[3] for c in calls) and {c[3] for c in calls} == set(range(1, 10))
+    assert torch.allclose(result.error_before, rerender_error(start, photo, pattern(), SETUP))
+    assert (result.error_after < 0.5 * result.error_before).all()
+    # the whole sample's error of the returned maps, with its gains (what the tiles fitted, blended)
+    assert torch.allclose(result.error_after, rerender_error(result.svbrdf, photo, pattern(), SETUP, result.gains),
+                          rtol=1e-4)
+    assert map_rmse(result.svbrdf, gt)["diffuse"] < map_rmse(start, gt)["diffuse"]
+    assert torch.allclose(result.svbrdf[:, 0:3].norm(dim=1), torch.ones(1), atol=1e-5)
+    # a time limit: every tile shares it, and the whole call keeps to it (a tile's last evaluation and
+    # the final render and gains come after it)
+    limit = 1.5
+    quick = refine_tiled(start, photo, pattern(), SETUP, 32, RefineOptions(steps=100_000, time_limit=limit))
+    assert quick.stopped == "time" and 0 < quick.steps < 100_000 and quick.seconds < limit + 1.5
+    assert (quick.error_after < quick.error_before).all()
+
+
+def test_tiled_refinement_from_the_truth_stays_there_and_finds_the_whole_samples_gains():
+    from reconstruct.refine import refine_tiled
+
+    gt = big()
+    true_gains = torch.tensor([1.25, 1.0, 0.8])
+    photo = render(gt, pattern(), SETUP) * true_gains[None, :, None, None]
+    result = refine_tiled(gt, photo, pattern(), SETUP, 32, RefineOptions(steps=90, time_limit=None))
+    assert map_rmse(result.svbrdf, gt)["average"] <= 0.01
+    assert torch.allclose(result.gains, true_gains[None], rtol=2e-3)
+    assert (result.error_after < 1e-3).all()
+
+
+def test_tiled_zero_steps_and_one_tile():
+    from reconstruct.refine import refine_tiled
+
+    gt = big()
+    start = perturbed(gt)
+    photo = render(gt, pattern(), SETUP)
+    zero = refine_tiled(start, photo, pattern(), SETUP, 32, RefineOptions(steps=0))
+    assert torch.equal(zero.svbrdf, start) and zero.steps == 0 and torch.equal(zero.error_after, zero.error_before)
+    # no larger than a tile: the whole-sample refinement itself
+    opts = RefineOptions(steps=5, time_limit=None)
+    one, whole = refine_tiled(start, photo, pattern(), SETUP, 64, opts), refine(start, photo, pattern(), SETUP, opts)
+    assert one.tiles == 1 and torch.equal(one.svbrdf, whole.svbrdf)
+
+
+def test_only_the_free_maps_move():
+    gt = truth()
+    start = perturbed(gt)
+    result = refine(start, render(gt, pattern(), SETUP), pattern(), SETUP,
+                    RefineOptions(steps=20, time_limit=None, free=("diffuse", "roughness")))
+    assert torch.equal(result.svbrdf[:, 0:3], start[:, 0:3]) and torch.equal(result.svbrdf[:, 7:10], start[:, 7:10])
+    assert not torch.equal(result.svbrdf[:, 3:7], start[:, 3:7])
+    with pytest.raises(ValueError, match="free"):
+        RefineOptions(free=("albedo",))
