@@ -98,14 +98,19 @@ class StepBatches(torch.utils.data.Dataset):
 
 
 class _StepsFrom(torch.utils.data.Sampler[int]):
-    """The steps ``start, start + 1, ..., steps - 1``; ``start`` is set before each pass."""
+    """The steps ``start, start + 1, ..., steps - 1``; ``start`` is set before each pass, and
+    ``stopped`` ends a pass early (no step is handed out after it is set)."""
 
     def __init__(self, steps: int) -> None:
         self.start = 0
         self.steps = steps
+        self.stopped = False
 
     def __iter__(self):
-        return iter(range(self.start, self.steps))
+        step = self.start
+        while step < self.steps and not self.stopped:
+            yield step
+            step += 1
 
     def __len__(self) -> int:
         return self.steps - self.start
@@ -139,7 +144,7 @@ class BatchLoader:
         if not 0 <= step < self.dataset.steps:
             return self.dataset.spec.materials(step)
         if self.iterator is None or step != self.next_step:
-            self.sampler.start = step
+            self.sampler.start, self.sampler.stopped = step, False
             self.iterator = iter(self.loader)  # persistent workers: the same processes, restarted at step
         batch = next(self.iterator)
         self.next_step = step + 1
@@ -147,9 +152,17 @@ class BatchLoader:
 
     def close(self) -> None:
         """Stop the worker processes (DataLoader has no public close; its iterator's shutdown is
-        what its finaliser runs)."""
+        what its finaliser runs). The batches already queued are made first: a worker shut down
+        while it makes one aborts ("terminate called without an active exception", torch 2.13), and
+        the loader raises that as an error."""
         iterator = self.loader._iterator
         if iterator is not None:
+            self.sampler.stopped = True
+            try:
+                for _ in iterator:
+                    pass
+            except RuntimeError:
+                pass  # a worker already gone (a Ctrl-C reaches the workers too): shut down the rest
             iterator._shutdown_workers()
         self.loader._iterator = None
         self.iterator = None

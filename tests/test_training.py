@@ -205,6 +205,18 @@ def test_zero_and_two_workers_give_the_same_batches_from_any_step(tmp_path):
                            training.batch_materials("procedural", 16, 0, 5, 4, 1, 2, "v2"))  # ranks differ
 
 
+def test_closing_the_loader_while_a_worker_makes_a_batch_is_clean():
+    from reconstruct.data_loading import BatchLoader, BatchSpec
+
+    loader = BatchLoader(BatchSpec("procedural", 128, 0, 8), 50, workers=1)
+    loader.get(0)  # the worker goes on to make steps 1 and 2
+    workers = loader.loader._iterator._workers
+    # shut down mid-batch, the worker aborts (exit code -6), and the loader may raise "killed by signal"
+    loader.close()
+    assert loader.loader._iterator is None
+    assert [w.exitcode for w in workers] == [0]
+
+
 def _strip_folder(tmp_path: Path, size: int) -> Path:
     from reconstruct import procedural
     from reconstruct.deschaintre import write_strip
