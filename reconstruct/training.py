@@ -5,7 +5,8 @@ Each step renders ground-truth SVBRDFs under the current pattern with the online
 (``lambda_pix`` L1 + ``lambda_cadv`` conditional WGAN-GP) and the pattern by the renderer's
 backward pass. Everything random is drawn from (seed, step), so a resumed run repeats the
 uninterrupted one exactly. Runs under ``torchrun`` with DistributedDataParallel (gloo on CPU),
-the pattern a parameter shared by all ranks.
+the pattern a parameter shared by all ranks. The settings are :mod:`reconstruct.train_config`'s
+``TrainConfig`` (re-exported here), the run's logs :mod:`reconstruct.run_log`'s ``RunLog``.
 
 Throughput options (off by default; none changes what is computed, only how):
 ``channels_last`` keeps the network's weights and activations in NHWC memory (the layer norms
@@ -37,17 +38,14 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import csv
 import dataclasses
 import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import tomllib
 import torch
 import torch.distributed as dist
 
@@ -59,14 +57,12 @@ from . import losses, patterns, procedural
 from .data_loading import BatchLoader, BatchSpec, batch_materials, batch_seeds
 from .metrics import map_rmse
 from .model import CHECKPOINT_FORMAT, ReconstructionModel, safe_load, safe_save
-from .network import DEFAULT_NET_CONFIG, PatchCritic, SVBRDFNet
-from .staging import Staging, check_device_name, resolve_device
+from .network import PatchCritic, SVBRDFNet
+from .run_log import CSV_FIELDS, VALIDATION_FIELDS, RunLog
+from .staging import Staging, resolve_device
 
-CSV_FIELDS = ("step", "loss", "pixel", "adversarial", "critic", "seconds")
-VALIDATION_FIELDS = ("step", "normal", "diffuse", "roughness", "specular", "average")
-
-
-LR_SCHEDULES = ("constant", "cosine")
+# The config and its TOML file live in train_config; importable from here as before.
+from .train_config import CONFIG_ALIASES, LR_SCHEDULES, TrainConfig, load_config
 
 
 def lr_factor(config: TrainConfig, step: int) -> float:
@@ -79,203 +75,6 @@ def lr_factor(config: TrainConfig, step: int) -> float:
     t = min(1.0, (step - config.lr_decay_from) / (config.steps - config.lr_decay_from))
     floor = config.lr_min / config.lr
     return floor + (1.0 - floor) * (0.5 * (1.0 + math.cos(math.pi * t)))
-
-
-@dataclass
-class TrainConfig:
-    """Every setting of a run (``svbrdf-train --print-config`` prints them as TOML)."""
-
-    out: str = "runs/train"
-    steps: int = 20000
-    size: int = 128  # map resolution
-    batch: int = 8  # global batch (split over ranks)
-    seed: int = 0
-    data: str = "procedural"  # or a folder of Deschaintre et al. 2018 strips
-    # procedural families: "v1" (the original eleven structures) or "v2" (v1 widened with partial
-    # metalness, coatings, smooth variation and mixes; procedural.FAMILY_MIXES). Validation stays
-    # on the v1 held-out set, so the curves of runs on either compare.
-    families: str = "v1"
-    pattern: str = "learned"  # learned | constant | linear | step | point | picked:PATH
-    pattern_size: int = 256
-    lr: float = 5e-4  # network (Adam)
-    pattern_lr: float = 0.02  # pattern logits (Adam)
-    pattern_parametrization: str = "sigmoid"  # or "centred": each channel's gain fixed (patterns.py)
-    pattern_grid: int = 0  # 0: one logit per texel; N: N x N logits upsampled bilinearly (patterns.py)
-    critic_lr: float = 1e-4
-    lr_schedule: str = "constant"  # or "cosine": every learning rate decays to 0 at `steps` ...
-    lr_decay_from: int = 0  # ... along a half cosine starting at this step
-    lr_min: float = 0.0  # the network's learning rate at the cosine's end (the others scale alike)
-    pixel_weight: float = losses.PIXEL_WEIGHT
-    adversarial_weight: float = losses.ADVERSARIAL_WEIGHT
-    normal_loss: str = "l1"  # or "l2" (losses.NORMAL_L2_WEIGHT * squared error of the normal map)
-    map_loss: str = "l1"  # or "l2" (losses.MAP_L2_WEIGHT * squared error of diffuse, roughness, specular)
-    loss_balance: str = "none"  # or "log": each map's term divided by its current size (losses.py)
-    render_loss_weight: float = 0.0  # > 0: add the rendering loss under the capture pattern (losses.py)
-    critic: bool = True
-    noise: float = 0.01  # sensor noise, relative standard deviation of the input image
-    perturb: bool = False  # capture-perturbation augmentation (paper Fig. 5)
-    perturb_shift: float = 0.02  # std of the screen shift, fraction of l
-    perturb_tilt: float = 0.02  # std of the screen tilt, radians
-    perturb_intensity: float = 0.05  # std of the relative intensity error
-    log_every: int = 25
-    image_every: int = 500
-    val_every: int = 500
-    val_count: int = 16
-    checkpoint_every: int = 500
-    checkpoint_minutes: float = 5.0
-    threads: int = 0  # torch threads per rank (0: torch's default)
-    channels_last: bool = False  # NHWC memory for the network (module docstring)
-    compile: bool = False  # torch.compile the network's training forward
-    workers: int = 0  # torch.utils.data processes making the next batches (0: in the training process)
-    device: str = "auto"  # auto | cpu | cuda | cuda:N (module docstring)
-    amp: bool = False  # bf16 autocast of the network's forward, CUDA only (module docstring)
-    network: dict = field(default_factory=lambda: dict(DEFAULT_NET_CONFIG))
-    setup: dict = field(default_factory=lambda: CaptureSetup().to_dict())
-
-    def validate(self) -> None:
-        positive = ("steps", "size", "batch", "pattern_size", "log_every", "image_every", "val_every",
-                    "val_count", "checkpoint_every")
-        for name in positive:
-            if not isinstance(getattr(self, name), int) or getattr(self, name) <= 0:
-                raise InputError(f"config: {name} must be a positive integer, got {getattr(self, name)!r}")
-        for name in ("lr", "pattern_lr", "critic_lr", "checkpoint_minutes"):
-            if not getattr(self, name) > 0:
-                raise InputError(f"config: {name} must be positive, got {getattr(self, name)!r}")
-        for name in ("pixel_weight", "adversarial_weight", "noise", "perturb_shift", "perturb_tilt",
-                     "perturb_intensity"):
-            if not getattr(self, name) >= 0:
-                raise InputError(f"config: {name} must be >= 0, got {getattr(self, name)!r}")
-        if self.pattern_parametrization not in patterns.PATTERN_PARAMETRIZATIONS:
-            raise InputError(f"config: pattern_parametrization must be one of "
-                             f"{', '.join(patterns.PATTERN_PARAMETRIZATIONS)}, got {self.pattern_parametrization!r}")
-        if not (isinstance(self.pattern_grid, int) and 0 <= self.pattern_grid <= self.pattern_size):
-            raise InputError(f"config: pattern_grid must be an integer in [0, pattern_size], got {self.pattern_grid!r}")
-        if self.families not in procedural.FAMILY_MIXES:
-            raise InputError(f"config: families must be one of {', '.join(sorted(procedural.FAMILY_MIXES))}, "
-                             f"got {self.families!r}")
-        if not (isinstance(self.workers, int) and self.workers >= 0):
-            raise InputError(f"config: workers must be an integer >= 0, got {self.workers!r}")
-        check_device_name(self.device)
-        if not 0 <= self.lr_min < self.lr:
-            raise InputError(f"config: lr_min must be in [0, lr), got {self.lr_min!r}")
-        if not self.render_loss_weight >= 0:
-            raise InputError(f"config: render_loss_weight must be >= 0, got {self.render_loss_weight!r}")
-        if self.render_loss_weight and self.pattern == "point":
-            raise InputError("config: render_loss_weight needs a screen pattern; the point light is rendered "
-                             "by a renderer without map gradients")
-        if self.loss_balance not in losses.LOSS_BALANCES:
-            raise InputError(f"config: loss_balance must be one of {', '.join(losses.LOSS_BALANCES)}, "
-                             f"got {self.loss_balance!r}")
-        if self.map_loss not in losses.MAP_LOSSES:
-            raise InputError(f"config: map_loss must be one of {', '.join(losses.MAP_LOSSES)}, "
-                             f"got {self.map_loss!r}")
-        if self.normal_loss not in losses.NORMAL_LOSSES:
-            raise InputError(f"config: normal_loss must be one of {', '.join(losses.NORMAL_LOSSES)}, "
-                             f"got {self.normal_loss!r}")
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise InputError(f"config: lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
-        if not (isinstance(self.lr_decay_from, int) and 0 <= self.lr_decay_from < self.steps):
-            raise InputError(f"config: lr_decay_from must be an integer in [0, steps), got {self.lr_decay_from!r}")
-        if self.pattern not in ("learned", *patterns.FIXED_PATTERNS) and not self.pattern.startswith("picked:"):
-            raise InputError(f"config: pattern must be learned, {', '.join(patterns.FIXED_PATTERNS)} "
-                             f"or picked:PATH, got {self.pattern!r}")
-        try:
-            SVBRDFNet(**self.network)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"config: [network] {exc}") from None
-        try:
-            CaptureSetup.from_dict({**CaptureSetup().to_dict(), **self.setup})
-        except (KeyError, TypeError, ValueError) as exc:
-            raise InputError(f"config: [setup] {exc}") from None
-
-    def capture_setup(self) -> CaptureSetup:
-        return CaptureSetup.from_dict({**CaptureSetup().to_dict(), **self.setup})
-
-    def to_toml(self) -> str:
-        lines = []
-        tables = {}
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, dict):
-                tables[f.name] = value
-            else:
-                lines.append(f"{f.name} = {_toml_value(value)}")
-        for name, table in tables.items():
-            lines.append(f"\n[{name}]")
-            lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
-        return "\n".join(lines) + "\n"
-
-
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if v is None:
-        return '""'
-    return repr(v)
-
-
-# Former key names still read (configs/shipped_v2.toml and its run say data_workers).
-CONFIG_ALIASES = {"data_workers": "workers"}
-
-
-def _canonical_keys(values: dict) -> dict:
-    """``values`` with every alias of ``CONFIG_ALIASES`` renamed; both names at once is an InputError."""
-    values = dict(values)
-    for alias, name in CONFIG_ALIASES.items():
-        if alias in values:
-            if name in values:
-                raise InputError(f"config: {alias} is the former name of {name}; give one of them")
-            values[name] = values.pop(alias)
-    return values
-
-
-def load_config(path: str | os.PathLike | None = None, overrides: dict | None = None) -> TrainConfig:
-    """Defaults, then the TOML file, then ``overrides``; unknown keys and bad values are InputError."""
-    values: dict = {}
-    if path is not None:
-        try:
-            with open(path, "rb") as f:
-                values = tomllib.load(f)
-        except OSError as exc:
-            raise InputError(f"{path}: cannot read config ({exc.strerror})") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(f"{path}: not valid TOML ({exc})") from None
-    values = _canonical_keys(values)
-    values.update(_canonical_keys({k: v for k, v in (overrides or {}).items() if v is not None}))
-    defaults = TrainConfig()
-    known = {f.name: f for f in dataclasses.fields(TrainConfig)}
-    kwargs = {}
-    for key, value in values.items():
-        if key not in known:
-            raise InputError(f"config: unknown key {key!r} (known: {', '.join(known)})")
-        default = getattr(defaults, key)
-        if isinstance(default, dict):
-            if not isinstance(value, dict):
-                raise InputError(f"config: {key} must be a table")
-            unknown = set(value) - set(default)
-            if unknown:
-                raise InputError(f"config: unknown key(s) {', '.join(sorted(unknown))} in [{key}]")
-            value = {**default, **value}
-        elif isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise InputError(f"config: {key} must be true or false, got {value!r}")
-        elif isinstance(default, int):
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise InputError(f"config: {key} must be an integer, got {value!r}")
-        elif isinstance(default, float):
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise InputError(f"config: {key} must be a number, got {value!r}")
-            value = float(value)
-        elif isinstance(default, str) and not isinstance(value, str):
-            raise InputError(f"config: {key} must be a string, got {value!r}")
-        kwargs[key] = value
-    config = TrainConfig(**kwargs)
-    config.validate()
-    return config
 
 
 class PatternParameter(torch.nn.Module):
@@ -305,6 +104,7 @@ class Trainer:
     """One run: models, optimisers, data, checkpoints and logs."""
 
     def __init__(self, config: TrainConfig) -> None:
+        config.validate()  # the one check, also for a config built in Python rather than loaded
         self.config = config
         self.rank, self.world = _world()
         if config.batch % self.world:
@@ -349,7 +149,6 @@ class Trainer:
         self.step = 0
         self.timing = {"data": 0.0, "render": 0.0, "staging": 0.0, "network": 0.0, "critic": 0.0}
         self.val_images = None
-        self.writer = None
 
     # ----------------------------------------------------------------- pieces
     def pattern(self) -> torch.Tensor:
@@ -559,19 +358,6 @@ def process_group_backend(device: torch.device) -> str:
     return "nccl" if device.type == "cuda" else "gloo"
 
 
-def _truncate_csv(path: Path, step: int) -> None:
-    """Drop rows logged after ``step`` (a resumed run rewrites them)."""
-    if not path.exists():
-        return
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
-    if not rows:
-        return
-    kept = [rows[0]] + [r for r in rows[1:] if r and int(r[0]) <= step]
-    with open(path, "w", newline="") as f:
-        csv.writer(f).writerows(kept)
-
-
 def train(config: TrainConfig, resume: bool = False,
           progress: Callable[[int, int, dict], None] | None = None) -> Trainer:
     """Run (or resume) a training run; returns the trainer at the end."""
@@ -586,32 +372,22 @@ def train(config: TrainConfig, resume: bool = False,
     out = trainer.out
     if trainer.rank == 0:
         output_folder(out)
-        (out / "config.toml").write_text(config.to_toml())
     checkpoint = out / "checkpoint.pt"
     if resume and checkpoint.exists():
         trainer.load_checkpoint(checkpoint)
-    log_path, val_path = out / "log.csv", out / "validation.csv"
-    if trainer.rank == 0:
-        for path, fields in ((log_path, CSV_FIELDS), (val_path, VALIDATION_FIELDS)):
-            if resume:
-                _truncate_csv(path, trainer.step)
-            if not path.exists() or not resume:
-                with open(path, "w", newline="") as f:
-                    csv.writer(f).writerow(fields)
-        try:
-            from torch.utils.tensorboard import SummaryWriter
-
-            trainer.writer = SummaryWriter(str(out / "tensorboard"), purge_step=trainer.step or None)
-        except ImportError:  # pragma: no cover - tensorboard is a dependency
-            trainer.writer = None
+    # after the checkpoint loaded: a resume refused for a config that does not match it leaves the
+    # run's config.toml and logs as they were
+    log = RunLog(out, config.to_toml(), trainer.step, resume) if trainer.rank == 0 else None
     try:
-        _loop(trainer, config, log_path, val_path, progress)
+        _loop(trainer, config, log, progress)
     finally:
         trainer.close()
+        if log is not None:
+            log.close()
     return trainer
 
 
-def _loop(trainer: Trainer, config: TrainConfig, log_path: Path, val_path: Path,
+def _loop(trainer: Trainer, config: TrainConfig, log: RunLog | None,
           progress: Callable[[int, int, dict], None] | None) -> None:
     last_save = time.perf_counter()
     start = time.perf_counter()
@@ -619,37 +395,23 @@ def _loop(trainer: Trainer, config: TrainConfig, log_path: Path, val_path: Path,
         row = trainer.train_step()
         row["seconds"] = time.perf_counter() - start
         step = trainer.step
-        if trainer.rank == 0:
-            with open(log_path, "a", newline="") as f:
-                csv.writer(f).writerow([row[k] if k != "seconds" else f"{row[k]:.3f}" for k in CSV_FIELDS])
-            if trainer.writer and step % config.log_every == 0:
-                for k in ("loss", "pixel", "adversarial", "critic", "render"):
-                    trainer.writer.add_scalar(f"train/{k}", row[k], step)
-                trainer.writer.add_scalar("train/lr", trainer.opt_net.param_groups[0]["lr"], step)
-                for k, v in trainer.timing.items():
-                    trainer.writer.add_scalar(f"time/{k}", v / max(step, 1), step)
+        if log is not None:
+            log.step(row)
+            if step % config.log_every == 0:
+                log.scalars(step, row, trainer.opt_net.param_groups[0]["lr"], timing_split(trainer))
             if step % config.val_every == 0 or step == config.steps:
                 val = trainer.validate()
-                with open(val_path, "a", newline="") as f:
-                    csv.writer(f).writerow([step] + [f"{val[k]:.5f}" for k in VALIDATION_FIELDS[1:]])
+                log.validation(step, val)
                 row["validation"] = val
-                if trainer.writer:
-                    for k, v in val.items():
-                        trainer.writer.add_scalar(f"validation/rmse_{k}", v, step)
-            if trainer.writer and (step % config.image_every == 0 or step == config.steps):
-                from .encoding import linear_to_srgb
-
-                trainer.writer.add_image("pattern", linear_to_srgb(trainer.current_pattern()), step)
-                if trainer.val_images is not None:
-                    trainer.writer.add_image("validation_input", linear_to_srgb(trainer.val_images[0]), step)
+            if step % config.image_every == 0 or step == config.steps:
+                log.images(step, trainer.current_pattern(),
+                           trainer.val_images[0] if trainer.val_images is not None else None)
         if progress:
             progress(step, config.steps, row)
         due = step % config.checkpoint_every == 0 or time.perf_counter() - last_save > 60 * config.checkpoint_minutes
         if due or step == config.steps:
             trainer.save_checkpoint()
             last_save = time.perf_counter()
-    if trainer.writer:
-        trainer.writer.close()
 
 
 def timing_split(trainer: Trainer) -> dict[str, float]:
@@ -659,5 +421,5 @@ def timing_split(trainer: Trainer) -> dict[str, float]:
     return {k: v / steps for k, v in trainer.timing.items()}
 
 
-__all__ = ["TrainConfig", "load_config", "train", "Trainer", "timing_split", "batch_materials", "batch_seeds",
-           "process_group_backend"]
+__all__ = ["CONFIG_ALIASES", "CSV_FIELDS", "LR_SCHEDULES", "VALIDATION_FIELDS", "TrainConfig", "load_config", "train",
+           "Trainer", "timing_split", "batch_materials", "batch_seeds", "lr_factor", "process_group_backend"]

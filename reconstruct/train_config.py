@@ -1,0 +1,234 @@
+"""A training run's settings: :class:`TrainConfig`, its TOML file, and the one check of both.
+
+``load_config(path, overrides)`` reads defaults, then the TOML file, then ``overrides``; every
+config, whether loaded or built in Python (``TrainConfig(...)``, ``dataclasses.replace``), is
+checked by :meth:`TrainConfig.validate` alone (the type of every field, then its value), which
+:class:`reconstruct.training.Trainer` calls too. ``TrainConfig.to_toml`` writes the file back so
+that ``load_config`` reads the same config (``svbrdf-train --print-config``, a run's config.toml).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from dataclasses import dataclass, field
+
+import tomllib
+
+from ltcrender.geometry import CaptureSetup
+from svbrdf_base.errors import InputError
+
+from . import losses, patterns, procedural
+from .network import DEFAULT_NET_CONFIG, SVBRDFNet
+from .staging import check_device_name
+
+LR_SCHEDULES = ("constant", "cosine")
+# Former key names still read (configs/shipped_v2.toml and its run say data_workers).
+CONFIG_ALIASES = {"data_workers": "workers"}
+
+
+@dataclass
+class TrainConfig:
+    """Every setting of a run (``svbrdf-train --print-config`` prints them as TOML)."""
+
+    out: str = "runs/train"
+    steps: int = 20000
+    size: int = 128  # map resolution
+    batch: int = 8  # global batch (split over ranks)
+    seed: int = 0
+    data: str = "procedural"  # or a folder of Deschaintre et al. 2018 strips
+    # procedural families: "v1" (the original eleven structures) or "v2" (v1 widened with partial
+    # metalness, coatings, smooth variation and mixes; procedural.FAMILY_MIXES). Validation stays
+    # on the v1 held-out set, so the curves of runs on either compare.
+    families: str = "v1"
+    pattern: str = "learned"  # learned | constant | linear | step | point | picked:PATH
+    pattern_size: int = 256
+    lr: float = 5e-4  # network (Adam)
+    pattern_lr: float = 0.02  # pattern logits (Adam)
+    pattern_parametrization: str = "sigmoid"  # or "centred": each channel's gain fixed (patterns.py)
+    pattern_grid: int = 0  # 0: one logit per texel; N: N x N logits upsampled bilinearly (patterns.py)
+    critic_lr: float = 1e-4
+    lr_schedule: str = "constant"  # or "cosine": every learning rate decays to 0 at `steps` ...
+    lr_decay_from: int = 0  # ... along a half cosine starting at this step
+    lr_min: float = 0.0  # the network's learning rate at the cosine's end (the others scale alike)
+    pixel_weight: float = losses.PIXEL_WEIGHT
+    adversarial_weight: float = losses.ADVERSARIAL_WEIGHT
+    normal_loss: str = "l1"  # or "l2" (losses.NORMAL_L2_WEIGHT * squared error of the normal map)
+    map_loss: str = "l1"  # or "l2" (losses.MAP_L2_WEIGHT * squared error of diffuse, roughness, specular)
+    loss_balance: str = "none"  # or "log": each map's term divided by its current size (losses.py)
+    render_loss_weight: float = 0.0  # > 0: add the rendering loss under the capture pattern (losses.py)
+    critic: bool = True
+    noise: float = 0.01  # sensor noise, relative standard deviation of the input image
+    perturb: bool = False  # capture-perturbation augmentation (paper Fig. 5)
+    perturb_shift: float = 0.02  # std of the screen shift, fraction of l
+    perturb_tilt: float = 0.02  # std of the screen tilt, radians
+    perturb_intensity: float = 0.05  # std of the relative intensity error
+    log_every: int = 25
+    image_every: int = 500
+    val_every: int = 500
+    val_count: int = 16
+    checkpoint_every: int = 500
+    checkpoint_minutes: float = 5.0
+    threads: int = 0  # torch threads per rank (0: torch's default)
+    channels_last: bool = False  # NHWC memory for the network (reconstruct/training.py docstring)
+    compile: bool = False  # torch.compile the network's training forward
+    workers: int = 0  # torch.utils.data processes making the next batches (0: in the training process)
+    device: str = "auto"  # auto | cpu | cuda | cuda:N (reconstruct/training.py docstring)
+    amp: bool = False  # bf16 autocast of the network's forward, CUDA only (reconstruct/training.py docstring)
+    network: dict = field(default_factory=lambda: dict(DEFAULT_NET_CONFIG))
+    setup: dict = field(default_factory=lambda: CaptureSetup().to_dict())
+
+    def validate(self) -> None:
+        """InputError naming the first setting of a wrong type or value."""
+        defaults = TrainConfig()
+        for f in dataclasses.fields(self):
+            _check_type(f.name, getattr(self, f.name), getattr(defaults, f.name))
+        positive = ("steps", "size", "batch", "pattern_size", "log_every", "image_every", "val_every",
+                    "val_count", "checkpoint_every")
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise InputError(f"config: {name} must be a positive integer, got {getattr(self, name)!r}")
+        for name in ("lr", "pattern_lr", "critic_lr", "checkpoint_minutes"):
+            if not getattr(self, name) > 0:
+                raise InputError(f"config: {name} must be positive, got {getattr(self, name)!r}")
+        for name in ("pixel_weight", "adversarial_weight", "noise", "perturb_shift", "perturb_tilt",
+                     "perturb_intensity"):
+            if not getattr(self, name) >= 0:
+                raise InputError(f"config: {name} must be >= 0, got {getattr(self, name)!r}")
+        if self.pattern_parametrization not in patterns.PATTERN_PARAMETRIZATIONS:
+            raise InputError(f"config: pattern_parametrization must be one of "
+                             f"{', '.join(patterns.PATTERN_PARAMETRIZATIONS)}, got {self.pattern_parametrization!r}")
+        if not 0 <= self.pattern_grid <= self.pattern_size:
+            raise InputError(f"config: pattern_grid must be an integer in [0, pattern_size], got {self.pattern_grid!r}")
+        if self.families not in procedural.FAMILY_MIXES:
+            raise InputError(f"config: families must be one of {', '.join(sorted(procedural.FAMILY_MIXES))}, "
+                             f"got {self.families!r}")
+        if self.workers < 0:
+            raise InputError(f"config: workers must be an integer >= 0, got {self.workers!r}")
+        check_device_name(self.device)
+        if not 0 <= self.lr_min < self.lr:
+            raise InputError(f"config: lr_min must be in [0, lr), got {self.lr_min!r}")
+        if not self.render_loss_weight >= 0:
+            raise InputError(f"config: render_loss_weight must be >= 0, got {self.render_loss_weight!r}")
+        if self.render_loss_weight and self.pattern == "point":
+            raise InputError("config: render_loss_weight needs a screen pattern; the point light is rendered "
+                             "by a renderer without map gradients")
+        if self.loss_balance not in losses.LOSS_BALANCES:
+            raise InputError(f"config: loss_balance must be one of {', '.join(losses.LOSS_BALANCES)}, "
+                             f"got {self.loss_balance!r}")
+        if self.map_loss not in losses.MAP_LOSSES:
+            raise InputError(f"config: map_loss must be one of {', '.join(losses.MAP_LOSSES)}, "
+                             f"got {self.map_loss!r}")
+        if self.normal_loss not in losses.NORMAL_LOSSES:
+            raise InputError(f"config: normal_loss must be one of {', '.join(losses.NORMAL_LOSSES)}, "
+                             f"got {self.normal_loss!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise InputError(f"config: lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
+        if not 0 <= self.lr_decay_from < self.steps:
+            raise InputError(f"config: lr_decay_from must be an integer in [0, steps), got {self.lr_decay_from!r}")
+        if self.pattern not in ("learned", *patterns.FIXED_PATTERNS) and not self.pattern.startswith("picked:"):
+            raise InputError(f"config: pattern must be learned, {', '.join(patterns.FIXED_PATTERNS)} "
+                             f"or picked:PATH, got {self.pattern!r}")
+        try:
+            SVBRDFNet(**self.network)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"config: [network] {exc}") from None
+        try:
+            self.capture_setup()
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"config: [setup] {exc}") from None
+
+    def capture_setup(self) -> CaptureSetup:
+        return CaptureSetup.from_dict({**CaptureSetup().to_dict(), **self.setup})
+
+    def to_toml(self) -> str:
+        lines = []
+        tables = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, dict):
+                tables[f.name] = value
+            else:
+                lines.append(f"{f.name} = {_toml_value(value)}")
+        for name, table in tables.items():
+            lines.append(f"\n[{name}]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+        return "\n".join(lines) + "\n"
+
+
+def _check_type(key: str, value: object, default: object) -> None:
+    """InputError unless ``value`` has the type of the field's ``default`` (an int passes for a
+    float; a table must hold only the default's keys)."""
+    if isinstance(default, dict):
+        if not isinstance(value, dict):
+            raise InputError(f"config: {key} must be a table")
+        unknown = set(value) - set(default)
+        if unknown:
+            raise InputError(f"config: unknown key(s) {', '.join(sorted(unknown))} in [{key}]")
+    elif isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise InputError(f"config: {key} must be true or false, got {value!r}")
+    elif isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError(f"config: {key} must be an integer, got {value!r}")
+    elif isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f"config: {key} must be a number, got {value!r}")
+    elif isinstance(default, str) and not isinstance(value, str):
+        raise InputError(f"config: {key} must be a string, got {value!r}")
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if v is None:
+        return '""'
+    return repr(v)
+
+
+def _canonical_keys(values: dict) -> dict:
+    """``values`` with every alias of ``CONFIG_ALIASES`` renamed; both names at once is an InputError."""
+    values = dict(values)
+    for alias, name in CONFIG_ALIASES.items():
+        if alias in values:
+            if name in values:
+                raise InputError(f"config: {alias} is the former name of {name}; give one of them")
+            values[name] = values.pop(alias)
+    return values
+
+
+def load_config(path: str | os.PathLike | None = None, overrides: dict | None = None) -> TrainConfig:
+    """Defaults, then the TOML file, then ``overrides``; unknown keys and bad values are InputError."""
+    values: dict = {}
+    if path is not None:
+        try:
+            with open(path, "rb") as f:
+                values = tomllib.load(f)
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read config ({exc.strerror})") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError(f"{path}: not valid TOML ({exc})") from None
+    values = _canonical_keys(values)
+    values.update(_canonical_keys({k: v for k, v in (overrides or {}).items() if v is not None}))
+    defaults = TrainConfig()
+    known = [f.name for f in dataclasses.fields(TrainConfig)]
+    kwargs = {}
+    for key, value in values.items():
+        if key not in known:
+            raise InputError(f"config: unknown key {key!r} (known: {', '.join(known)})")
+        default = getattr(defaults, key)
+        if isinstance(default, dict) and isinstance(value, dict):
+            value = {**default, **value}  # a table's keys not given keep their defaults
+        elif isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)  # TOML's 1 for 1.0, so that the config equals its round trip
+        kwargs[key] = value
+    config = TrainConfig(**kwargs)
+    config.validate()
+    return config
+
+
+__all__ = ["CONFIG_ALIASES", "LR_SCHEDULES", "TrainConfig", "load_config"]
