@@ -22,21 +22,24 @@ Writes the ``<!-- train -->`` and ``<!-- train-levers -->`` sections of BENCHMAR
 ``--part compare --other PATH`` times the shipped config's step in two checkouts side by side (e.g.
 a ``git worktree`` of an older commit against this one, ``--this PATH`` to name another): each of
 ``--rounds`` rounds starts one child process per checkout and thread count of
-``--compare-threads``, in alternating order, each running the same code (:data:`COMPARE_CHILD`)
+``--compare-threads``, in rotating order, each running the same code (:data:`COMPARE_CHILD`)
 against its checkout's modules: ``--warmup`` untimed steps, then ``--block`` timed ones, with
-their losses (equal losses say both checkouts computed the same steps). It reports the median step
-per checkout and the median of the per-round ratios, and writes the ``<!-- train-compare -->``
-section.
+their losses (equal losses say both checkouts computed the same steps). ``--control PATH``, a
+second checkout of ``--other``'s commit, is timed the same way: its ratio to ``--other`` is what
+the machine's noise alone gives. It reports the median step per checkout and the median of the
+per-round ratios, and writes the ``<!-- train-compare -->`` section.
 
     python benchmarks/bench_train.py [--steps 6] [--warmup 2] [--threads 2] [--rounds 4] [--block 3]
     python benchmarks/bench_train.py --part levers      # the levers' table alone
-    git worktree add /tmp/old SHA && python benchmarks/bench_train.py --part compare --other /tmp/old
+    git worktree add /tmp/old SHA && git worktree add /tmp/old2 SHA
+    python benchmarks/bench_train.py --part compare --other /tmp/old --control /tmp/old2
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import os
 import statistics
 import sys
@@ -261,16 +264,18 @@ def tree_commit(tree: Path) -> str:
 
 def measure_compare(args) -> dict:
     """Step times and losses of each (checkout, threads) of ``--part compare`` (module docstring)."""
-    import json
     import subprocess
 
     trees = {"before": args.other.resolve(), "after": args.this.resolve()}
+    if args.control is not None:
+        trees["control"] = args.control.resolve()
     runs = {(name, t): [] for t in args.compare_threads for name in trees}
     losses: dict[tuple, list] = {}
     config = args.config.resolve()
+    names = list(trees)
     for r in range(args.rounds):
         for t in args.compare_threads:
-            for name in (("before", "after") if r % 2 == 0 else ("after", "before")):
+            for name in names[r % len(names):] + names[:r % len(names)]:
                 tree = trees[name]
                 cmd = [sys.executable, "-c", COMPARE_CHILD, str(tree), str(config), str(t), str(args.warmup),
                        str(args.block)]
@@ -286,31 +291,43 @@ def measure_compare(args) -> dict:
     return {"trees": trees, "runs": runs, "losses": losses}
 
 
+def _ratios(result: dict, top: str, bottom: str, t: int) -> list[float]:
+    """Per round, the median step of checkout ``top`` over that of ``bottom``, at ``t`` threads."""
+    return [statistics.median(x) / statistics.median(y)
+            for x, y in zip(result["runs"][(top, t)], result["runs"][(bottom, t)], strict=True)]
+
+
 def compare_lines(result: dict, args, load_start: str, load_end: str) -> list[str]:
     trees = result["trees"]
     before, after = tree_commit(trees["before"]), tree_commit(trees["after"])
+    control = "control" in trees
     lines = ["### The CPU step before and after, side by side", "",
-             f"Command: `python benchmarks/bench_train.py --part compare --other OLD --rounds {args.rounds} "
-             f"--block {args.block} --warmup {args.warmup} --compare-threads "
-             f"{' '.join(str(t) for t in args.compare_threads)}` with OLD a `git worktree` of `{before}` "
-             f"(before) and this checkout at `{after}` (after); config `{os.path.relpath(args.config, ROOT)}` with "
-             f"`threads` set per row. Each of {args.rounds} rounds starts one child process per checkout and "
-             "thread count, in alternating order, each timing "
+             "Command: `python benchmarks/bench_train.py --part compare --other OLD "
+             + ("--control OLD2 " if control else "")
+             + f"--rounds {args.rounds} --block {args.block} --warmup {args.warmup} --compare-threads "
+             f"{' '.join(str(t) for t in args.compare_threads)}` with OLD "
+             + ("and OLD2 two `git worktree`s" if control else "a `git worktree`")
+             + f" of `{before}` (before) and this checkout at `{after}` (after); config "
+             f"`{os.path.relpath(args.config, ROOT)}` with `threads` set per row. Each of {args.rounds} rounds "
+             "starts one child process per checkout and thread count, in rotating order, each timing "
              f"{args.block} steps after {args.warmup} untimed ones. Medians and ranges over all timed steps; "
-             "the ratio is the median of the rounds' after / before ratios of their median steps. Load "
-             f"average at the start {load_start}, at the end {load_end}.", "",
+             "a ratio is the median of the rounds' ratios of their median steps"
+             + (" (control / before: the same commit twice, the noise alone)" if control else "")
+             + f". Load average at the start {load_start}, at the end {load_end}.", "",
              "| threads | before: s / step (median) | range | after: s / step (median) | range | "
-             "after / before (median of rounds) | rounds' ratios | same losses |",
-             "|---|---|---|---|---|---|---|---|"]
+             "after / before | rounds' ratios | " + ("control / before | rounds' ratios | " if control else "")
+             + "same losses |",
+             "|---|---|---|---|---|---|---|" + ("---|---|" if control else "") + "---|"]
     for t in args.compare_threads:
-        b, a = result["runs"][("before", t)], result["runs"][("after", t)]
-        flat_b, flat_a = [x for r in b for x in r], [x for r in a for x in r]
-        ratios = [statistics.median(ra) / statistics.median(rb) for ra, rb in zip(a, b, strict=True)]
-        same = result["losses"][("before", t)] == result["losses"][("after", t)]
-        lines.append(f"| {t} | {statistics.median(flat_b):.3f} | {min(flat_b):.3f} to {max(flat_b):.3f} | "
-                     f"{statistics.median(flat_a):.3f} | {min(flat_a):.3f} to {max(flat_a):.3f} | "
-                     f"{statistics.median(ratios):.3f} | {min(ratios):.3f} to {max(ratios):.3f} | "
-                     f"{'yes' if same else 'no'} |")
+        flat_b = [x for r in result["runs"][("before", t)] for x in r]
+        flat_a = [x for r in result["runs"][("after", t)] for x in r]
+        cells = [f"{statistics.median(flat_b):.3f}", f"{min(flat_b):.3f} to {max(flat_b):.3f}",
+                 f"{statistics.median(flat_a):.3f}", f"{min(flat_a):.3f} to {max(flat_a):.3f}"]
+        for top in ("after", "control") if control else ("after",):
+            ratios = _ratios(result, top, "before", t)
+            cells += [f"{statistics.median(ratios):.3f}", f"{min(ratios):.3f} to {max(ratios):.3f}"]
+        same = len({json.dumps(result["losses"][(name, t)]) for name in trees}) == 1
+        lines.append(f"| {t} | " + " | ".join(cells) + f" | {'yes' if same else 'no'} |")
     return lines
 
 
@@ -325,6 +342,7 @@ def main() -> None:
     p.add_argument("--part", choices=("all", "levers", "settings", "compare"), default="all")
     p.add_argument("--other", type=Path, help="--part compare: the checkout to compare with (before)")
     p.add_argument("--this", type=Path, default=ROOT, help="--part compare: the checkout after (default: this one)")
+    p.add_argument("--control", type=Path, help="--part compare: a second checkout of --other's commit (noise)")
     p.add_argument("--compare-threads", type=int, nargs="+", default=[2, 1],
                    help="--part compare: torch thread counts to time (default 2 1)")
     p.add_argument("--print-only", action="store_true", help="print the tables, leave BENCHMARKS.md alone")
