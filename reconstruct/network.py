@@ -50,6 +50,13 @@ Options (all off by default: the shipped model's configuration is unchanged)
     a fresh network computes what one without the track computes. NAFNet's channel attention
     is global too, but per block and multiplicative; this carries context (metal or dielectric,
     the material's overall tone) from the whole image to every scale additively.
+    ``attention_window = N`` (the training crop's size, set by the trainer's ``crop``): every
+    block's channel attention pools over an ``N x N`` box around each pixel (at level ``k``,
+    ``N / 2^k`` of its pixels) instead of over the whole frame, wherever the frame is larger (TLC,
+    Chu et al. 2022). A network trained on ``N x N`` crops of larger renders saw the statistics
+    of such a box; on a whole sample at test, global pooling would feed it different ones. On a
+    frame of at most ``N`` a side it computes exactly what the global pooling computes. (The
+    global track, if on, still pools over the whole frame: it is meant to see it.)
 
 Sizes
     ``H`` and ``W`` need not be multiples of ``2**levels``: the input is padded
@@ -82,6 +89,7 @@ DEFAULT_NET_CONFIG = {
     "normal_output": "slopes",
     "upsample_init": "default",
     "global_track": False,
+    "attention_window": 0,
 }
 NORMAL_OUTPUTS = ("slopes", "height")
 UPSAMPLE_INITS = ("default", "icnr")
@@ -124,6 +132,20 @@ class LayerNorm2d(nn.Module):
         return y.permute(0, 3, 1, 2)
 
 
+def local_mean(x: torch.Tensor, window: int) -> torch.Tensor:
+    """``[B, C, H, W]`` -> the same shape: each pixel's mean over the ``window x window`` box around
+    it (clipped to the frame's size), the boxes of pixels nearer an edge than half a window held at
+    the edge (TLC, Chu et al. 2022: at test the statistics a training crop of that size saw). Box
+    sums from cumulative sums, so the cost does not grow with the window."""
+    h, w = x.shape[-2:]
+    kh, kw = min(window, h), min(window, w)
+    c = F.pad(x.cumsum(-2).cumsum(-1), (1, 0, 1, 0))
+    box = c[..., kh:, kw:] - c[..., :-kh, kw:] - c[..., kh:, :-kw] + c[..., :-kh, :-kw]
+    top, left = (kh - 1) // 2, (kw - 1) // 2
+    box = F.pad(box, (left, kw - 1 - left, top, kh - 1 - top), mode="replicate")
+    return box / (kh * kw)
+
+
 class SimpleGate(nn.Module):
     """Split the channels in two halves and multiply them (NAFNet's replacement for GELU)."""
 
@@ -156,11 +178,19 @@ class NAFBlock(nn.Module):
         self.norm2 = LayerNorm2d(c)
         self.beta = nn.Parameter(torch.zeros(1, c, 1, 1))
         self.gamma = nn.Parameter(torch.zeros(1, c, 1, 1))
+        self.pool_window = 0  # > 0: the attention pools over boxes this wide (:func:`local_mean`)
+
+    def attention(self, x: torch.Tensor) -> torch.Tensor:
+        """The channel attention's weights: from the global mean, or from the local mean over
+        ``pool_window`` where the frame is larger than that (on a frame no larger, the same)."""
+        if self.pool_window and max(x.shape[-2:]) > self.pool_window:
+            return self.sca[1](local_mean(x, self.pool_window))
+        return self.sca(x)
 
     def forward(self, inp: torch.Tensor) -> torch.Tensor:
         x = self.conv2(self.conv1(self.norm1(inp)))
         x = self.sg(x)
-        x = self.conv3(x * self.sca(x))
+        x = self.conv3(x * self.attention(x))
         y = inp + x * self.beta
         x = self.conv5(self.sg(self.conv4(self.norm2(y))))
         return y + x * self.gamma
@@ -193,6 +223,7 @@ class SVBRDFNet(nn.Module):
         normal_output: str = "slopes",
         upsample_init: str = "default",
         global_track: bool = False,
+        attention_window: int = 0,
     ):
         super().__init__()
         enc_blocks = [int(n) for n in enc_blocks]
@@ -209,6 +240,8 @@ class SVBRDFNet(nn.Module):
             raise ValueError(f"upsample_init must be one of {', '.join(UPSAMPLE_INITS)}, got {upsample_init!r}")
         if not isinstance(global_track, bool):
             raise ValueError(f"global_track must be true or false, got {global_track!r}")
+        if isinstance(attention_window, bool) or not isinstance(attention_window, int) or attention_window < 0:
+            raise ValueError(f"attention_window must be an integer >= 0, got {attention_window!r}")
         self._config = {
             "width": int(width),
             "enc_blocks": enc_blocks,
@@ -221,6 +254,7 @@ class SVBRDFNet(nn.Module):
             "normal_output": normal_output,
             "upsample_init": upsample_init,
             "global_track": global_track,
+            "attention_window": attention_window,
         }
         self.normal_output = normal_output
         self.position_channels = bool(position_channels)
@@ -247,6 +281,13 @@ class SVBRDFNet(nn.Module):
         if upsample_init == "icnr":
             for up in self.ups:
                 icnr_(up[0].weight, 2)
+        if attention_window:
+            # Level k runs at 1 / 2^k of the input's resolution: the same box in input pixels.
+            levels = [*range(len(enc_blocks)), len(enc_blocks), *reversed(range(len(dec_blocks)))]
+            stages = [*self.encoders, self.middle, *self.decoders]
+            for level, stage in zip(levels, stages, strict=True):
+                for block in stage:
+                    block.pool_window = max(1, attention_window >> level)
         # Built last, so the other weights draw the same initial values with or without it.
         self.global_in = self.global_out = None
         if global_track:

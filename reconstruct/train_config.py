@@ -34,6 +34,7 @@ class TrainConfig:
     out: str = "runs/train"
     steps: int = 20000
     size: int = 128  # map resolution
+    crop: int = 0  # > 0: train on one crop x crop window of each whole render (reconstruct/crops.py)
     batch: int = 8  # global batch (split over ranks)
     seed: int = 0
     data: str = "procedural"  # or a folder of Deschaintre et al. 2018 strips
@@ -129,6 +130,15 @@ class TrainConfig:
         if self.pattern not in ("learned", *patterns.FIXED_PATTERNS) and not self.pattern.startswith("picked:"):
             raise InputError(f"config: pattern must be learned, {', '.join(patterns.FIXED_PATTERNS)} "
                              f"or picked:PATH, got {self.pattern!r}")
+        if self.crop:
+            if not 16 <= self.crop < self.size:
+                raise InputError(f"config: crop must be 0 or an integer in [16, size), got {self.crop!r}")
+            window = self.network.get("attention_window", 0)
+            if window not in (0, self.crop):
+                raise InputError(f"config: [network] attention_window {window!r} differs from crop {self.crop}: "
+                                 "leave it out, and the trainer sets it to the crop")
+            if self.render_loss_weight:
+                raise InputError("config: render_loss_weight renders whole samples; it does not take crop")
         try:
             SVBRDFNet(**self.network)
         except (TypeError, ValueError) as exc:
@@ -137,6 +147,10 @@ class TrainConfig:
             self.capture_setup()
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError(f"config: [setup] {exc}") from None
+
+    def network_config(self) -> dict:
+        """``network``, with the attention window of a cropped run (``attention_window = crop``)."""
+        return {**self.network, "attention_window": self.crop} if self.crop else dict(self.network)
 
     def capture_setup(self) -> CaptureSetup:
         return CaptureSetup.from_dict({**CaptureSetup().to_dict(), **self.setup})

@@ -18,6 +18,12 @@ next batches' materials in N ``torch.utils.data`` worker processes while the cur
 step, rank), so the worker path gives bitwise the batches of the in-process one and a resumed run
 stays exact.
 
+Crops (``crop = N``, off by default): the materials are made and rendered whole at ``size`` and the
+network trains on one ``N x N`` window of each, with the positions of its pixels in the whole
+render (:mod:`reconstruct.crops`); its channel attention pools over ``N x N`` boxes
+(``attention_window``), so that on a whole sample at validation and test it sees the statistics it
+trained on.
+
 Devices: ``device = "auto" | "cpu" | "cuda" | "cuda:N"`` places the network, the critic, the
 losses and the pattern's logits (``auto``: CUDA where available, else the CPU; under torchrun plain
 ``cuda`` is the rank's ``LOCAL_RANK`` GPU). The materials are made on the host and the OpenCL
@@ -54,6 +60,7 @@ from svbrdf_base.errors import InputError
 from svbrdf_base.fileio import output_folder
 
 from . import losses, patterns, procedural
+from .crops import crop_positions, crop_windows, take_crops
 from .data_loading import BatchLoader, BatchSpec, batch_materials, batch_seeds
 from .metrics import map_rmse
 from .model import CHECKPOINT_FORMAT, ReconstructionModel, safe_load, safe_save
@@ -118,7 +125,7 @@ class Trainer:
             torch.cuda.set_device(self.device)
         self.staging = Staging(self.device)
         torch.manual_seed(config.seed)  # initial weights: the same on every rank (drawn on the CPU)
-        self.net = SVBRDFNet(**config.network)
+        self.net = SVBRDFNet(**config.network_config())
         self.memory_format = torch.channels_last if config.channels_last else torch.contiguous_format
         self.net.to(device=self.device, memory_format=self.memory_format)
         self.critic = PatchCritic().to(self.device) if config.critic and config.adversarial_weight > 0 else None
@@ -223,14 +230,20 @@ class Trainer:
         staged = self.staging.seconds
         pattern = self.pattern()
         # noise on the host, so that the image crosses to the device once
-        image = self.staging.to_device(self.add_noise(self.render(host_maps, pattern, self.step_setup(step)), step))
+        image = self.add_noise(self.render(host_maps, pattern, self.step_setup(step)), step)
+        positions = None
+        if c.crop:  # whole renders, then one window of each (reconstruct/crops.py)
+            windows = crop_windows(c.seed, step, self.rank, len(host_maps), c.size, c.crop)
+            image, host_maps = take_crops(image, windows, c.crop), take_crops(host_maps, windows, c.crop)
+            positions = self.staging.to_device(crop_positions(windows, c.size, c.crop))
+        image = self.staging.to_device(image)
         maps = self.staging.to_device(host_maps)
         t2 = time.perf_counter()
         staged_render = self.staging.seconds - staged
         logs = {"critic": 0.0}
         if self.critic is not None:
             with torch.no_grad(), self.autocast():
-                fake = self.net(image.detach()).float()
+                fake = self.net(image.detach(), positions).float()
             g = torch.Generator(device=self.device).manual_seed(hash((c.seed, step, self.rank, 3)) & 0x7FFFFFFF)
             loss_c = losses.critic_loss(self.critic_ddp, image.detach(), maps, fake, generator=g)
             self.opt_critic.zero_grad(set_to_none=True)
@@ -240,7 +253,7 @@ class Trainer:
         t3 = time.perf_counter()
         staged = self.staging.seconds
         with self.autocast():
-            pred = self.net_train(self.net_input(image))
+            pred = self.net_train(self.net_input(image), positions)
         pred = pred.float()  # the losses in float32 (a no-op without amp)
         if self.critic is not None:
             for p in self.critic.parameters():
