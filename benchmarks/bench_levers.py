@@ -1,7 +1,8 @@
 """The quick-run recipes of issue 15's levers side by side, and the checkerboard at initialisation.
 
-Scores every trained run under ``--runs`` (``runs/recipe_quick/<name>``, trained from
-``configs/experiments/recipe_<name>.toml``, one lever each on ``recipe_baseline.toml``) on
+Scores every trained run under ``--runs`` (``runs/recipe_quick/<name>`` for seed 0 and
+``<name>_s<seed>`` for the others, trained from ``configs/experiments/recipe_<name>.toml`` by
+``scripts/train_recipes.sh``, one lever each on ``recipe_baseline.toml``) on
 ``--count`` held-out procedural materials with exact-rendered inputs under each run's own pattern
 (as ``ablation.py`` scores): the average map RMSE and its maps', the per-material difference to
 the baseline run (mean and standard error, paired on the same materials), the re-render error
@@ -9,6 +10,13 @@ under the capture pattern (relative RMSE of the online render of the prediction 
 input) and the checkerboard: ``metrics.stride_energy`` of the encoded predicted maps, the share of
 their non-constant power at the frequencies of a period-2 pattern (the last PixelShuffle's stride)
 and of a period-4 one (the one before it), beside the true maps' share.
+
+Seeds (initial weights and image noise; the training materials are the same for every seed): each
+recipe's figures are the mean over its seeds, and its difference to the baseline is paired by seed
+and material, with two standard errors: over seeds (of the per-seed mean differences; what a
+rerun would change) and over materials (of the per-material differences averaged over the seeds).
+Per layers: the average on the held-out materials with a metal layer and on the dielectric ones
+(``bench_model.material_group``), where one image leaves the metal/dielectric decision open.
 
 The checkerboard at initialisation: the same figures for freshly built networks of the baseline
 recipe's shape with the default and the ICNR upsampler initialisation, ``--init-seeds`` each.
@@ -21,11 +29,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from pathlib import Path
 
 import torch
-from bench_model import exact_inputs
+from bench_model import exact_inputs, material_group, per_material_average
 from benchmarks_md import write_section
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,18 +61,31 @@ def checkerboard(pred: torch.Tensor) -> tuple[float, float]:
     return tuple(float(stride_energy(encoded, s).mean()) for s in STRIDES)
 
 
-def per_material(pred: torch.Tensor, maps: torch.Tensor) -> torch.Tensor:
-    return torch.tensor([map_rmse(pred[i:i + 1], maps[i:i + 1])["average"] for i in range(len(maps))],
-                        dtype=torch.float64)
-
-
 def score(model: ReconstructionModel, maps: torch.Tensor, seeds: list[int], cache: Path) -> dict:
     exact, _ = exact_inputs(model, maps, seeds, cache)
     pred = predict_batched(model, exact)
     rerender = render(pred, model.pattern, model.setup)
-    return {**map_rmse(pred, maps), "per_material": per_material(pred, maps),
+    return {**map_rmse(pred, maps), "per_material": per_material_average(pred, maps),
             "rerender": float((rerender - exact).norm() / exact.norm()),
             "checker": checkerboard(pred), "steps": int(model.info.get("steps", 0))}
+
+
+def recipe_and_seed(run: Path) -> tuple[str, int]:
+    """``runs/recipe_quick/height_s2`` -> ``("height", 2)``; a name without a suffix is seed 0."""
+    match = re.fullmatch(r"(.+)_s(\d+)", run.name)
+    return (match.group(1), int(match.group(2))) if match else (run.name, 0)
+
+
+def seconds_per_step(run: Path) -> float | None:
+    """The network's seconds per step from the run's ``train.log`` summary line, if there."""
+    log = run / "train.log"
+    found = re.findall(r"network ([0-9.]+)", log.read_text(errors="replace")) if log.is_file() else []
+    return float(found[-1]) if found else None
+
+
+def mean_se(values: list[float]) -> tuple[float, float]:
+    t = torch.tensor(values, dtype=torch.float64)
+    return float(t.mean()), (float(t.std(unbiased=True) / math.sqrt(len(t))) if len(t) > 1 else float("nan"))
 
 
 def main() -> None:
@@ -79,12 +101,17 @@ def main() -> None:
     truth_checker = checkerboard(maps)
 
     runs = sorted((d for d in args.runs.iterdir() if (d / "model.pt").is_file()),
-                  key=lambda d: (d.name != "baseline", d.name))
-    rows = []
+                  key=lambda d: (recipe_and_seed(d)[0] != "baseline", recipe_and_seed(d)))
+    metal = torch.tensor([material_group(procedural.generate_with_info(seed, 8)[1]) != "classic, dielectric"
+                          for seed in seeds])
+    recipes: dict[str, dict[int, dict]] = {}
     for run in runs:
+        name, seed = recipe_and_seed(run)
         r = score(load_model(run / "model.pt"), maps, seeds, args.cache)
-        rows.append((run.name, r))
+        r["seconds"] = seconds_per_step(run)
+        recipes.setdefault(name, {})[seed] = r
         print(f"{run.name}: average {r['average']:.4f} after {r['steps']} steps", flush=True)
+    runs = [d for d in runs if recipe_and_seed(d)[1] == 0] or runs
 
     # Fresh networks under the baseline run's pattern (or a grey screen without one).
     reference = load_model(runs[0] / "model.pt") if runs else None
@@ -104,29 +131,44 @@ def main() -> None:
     s = STRIDES[1]
     lines = ["## Levers of issue 15 at quick-run scale (`benchmarks/bench_levers.py`)", "",
              f"Command: `python benchmarks/bench_levers.py --count {args.count}` after training each "
-             f"`configs/experiments/recipe_<name>.toml` (`svbrdf-train --config ...`, one at a time, one core): "
-             f"{base_config.size} x {base_config.size}, batch {base_config.batch}, seed {base_config.seed}, "
-             f"{base_config.steps} steps. Scored on {args.count} held-out procedural materials with exact-rendered "
-             "inputs under each run's own learned pattern. One seed each: differences within the ablation's "
-             "run-to-run spread (0.0014 between seeds of the learned pattern at 5000 steps, README) say nothing. "
-             "Average: the mean of the four maps' RMSE over the set; vs baseline: the mean and standard error of "
-             "the per-material difference of that average to the baseline run's (negative is better); re-render "
-             "error: relative RMSE of the prediction rendered online under the run's pattern against the exact "
-             "input (it includes the online renderer's own error of a few per cent).",
+             f"`configs/experiments/recipe_<name>.toml` over seeds with `scripts/train_recipes.sh` (one run at a "
+             f"time, one core): {base_config.size} x {base_config.size}, batch {base_config.batch}, "
+             f"{base_config.steps} steps, equal steps for every recipe (s / step: the network's share of a step "
+             "from each run's log, mean over seeds, measured under whatever else the machine ran). Scored on "
+             f"{args.count} held-out procedural materials ({int(metal.sum())} with a metal layer) with exact-rendered "
+             "inputs under each run's own learned pattern. Figures are means over the seeds; vs baseline: the "
+             "difference of the average to the baseline's, paired by seed and material (negative is better), "
+             "+- the standard error over seeds / over materials; re-render error: relative RMSE of the "
+             "prediction rendered online under the run's pattern against the exact input (it includes the "
+             "online renderer's own error of a few per cent).",
              "",
-             f"| recipe | steps | normal | diffuse | roughness | specular | average | vs baseline (paired, +- s.e.) "
-             f"| re-render error | stride-2 share | stride-{s} share |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    base = rows[0][1]["per_material"] if rows and rows[0][0] == "baseline" else None
-    for name, r in rows:
-        if base is not None and name != "baseline":
-            d = r["per_material"] - base
-            paired = f"{d.mean():+.4f} +- {d.std(unbiased=True) / math.sqrt(len(d)):.4f}"
+             "| recipe | seeds | s / step | normal | diffuse | roughness | specular | average (+- s.e. seeds) "
+             f"| vs baseline (+- s.e. seeds / materials) | metal layer / dielectric | re-render error "
+             f"| stride-2 share | stride-{s} share |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    baseline = recipes.get("baseline", {})
+    for name, by_seed in recipes.items():
+        rs = list(by_seed.values())
+        avg, avg_se = mean_se([r["average"] for r in rs])
+        common = sorted(set(by_seed) & set(baseline)) if name != "baseline" else []
+        if common:
+            diffs = [by_seed[k]["per_material"] - baseline[k]["per_material"] for k in common]
+            seed_mean, seed_se = mean_se([float(d.mean()) for d in diffs])
+            per_material = torch.stack(diffs).mean(0)
+            paired = (f"{seed_mean:+.4f} +- {seed_se:.4f} / "
+                      f"{float(per_material.std(unbiased=True)) / math.sqrt(len(per_material)):.4f}")
         else:
             paired = "-"
-        lines.append(f"| {name} | {r['steps']} | " + " | ".join(f"{r[m]:.4f}" for m in MAPS)
-                     + f" | {r['average']:.4f} | {paired} | {100 * r['rerender']:.1f} % | {r['checker'][0]:.4f} | "
-                     f"{r['checker'][1]:.4f} |")
+        per_material = torch.stack([r["per_material"] for r in rs]).mean(0)
+        split = f"{float(per_material[metal].mean()):.4f} / {float(per_material[~metal].mean()):.4f}"
+        times = [r["seconds"] for r in rs if r["seconds"] is not None]
+        step_time = f"{sum(times) / len(times):.3f}" if times else "-"
+        mean_of = {key: sum(r[key] for r in rs) / len(rs) for key in (*MAPS, "rerender")}
+        checker = [sum(r["checker"][k] for r in rs) / len(rs) for k in range(2)]
+        lines.append(f"| {name} | {' '.join(str(k) for k in sorted(by_seed))} | {step_time} | "
+                     + " | ".join(f"{mean_of[m]:.4f}" for m in MAPS)
+                     + f" | {avg:.4f} +- {avg_se:.4f} | {paired} | {split} | {100 * mean_of['rerender']:.1f} % | "
+                     f"{checker[0]:.4f} | {checker[1]:.4f} |")
     lines += ["", f"Checkerboard, as the share of the encoded maps' non-constant power at the frequencies of a "
               f"period-2 and a period-{s} pattern (white noise: {3 / (base_config.size ** 2 - 1):.4f} and "
               f"{(s * s - 1) / (base_config.size ** 2 - 1):.4f}); the true maps: {truth_checker[0]:.4f} and "

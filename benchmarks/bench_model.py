@@ -6,9 +6,17 @@ the model's own pattern and setup, at the model's resolution; per-map RMSE on en
 novel point lights (sRGB-encoded, clamped). Beside the model, two image-free references: the mean
 maps of training materials, and on the outside set (``reconstruct.outside_set``, all of it) the
 best constant material for that set (``baselines.best_constant_material``), the figure its target
-is stated against. Writes the section <!-- model:begin --> ... <!-- model:end --> of BENCHMARKS.md.
+is stated against.
 
-    python benchmarks/bench_model.py [--model PATH] [--count 24] [--cache /tmp/bench_cache]
+Per family: the held-out seeds under today's generator (v1) split by what their layers are
+(dielectric only, metal only, both: the metal/dielectric decision is where one image leaves the
+most open), and the same seeds under the widened generator (``families="v2"``: a ``classic`` draw
+is the v1 material of the seed, bitwise, the others are partial metals, coatings, smooth
+materials and mixes), per family; ``--no-v2`` skips the second set, whose non-classic exact renders
+take about 100 s each the first time. Writes the section <!-- model:begin --> ... <!-- model:end -->
+of BENCHMARKS.md.
+
+    python benchmarks/bench_model.py [--model PATH] [--count 24] [--cache /tmp/bench_cache] [--no-v2]
 """
 
 from __future__ import annotations
@@ -89,16 +97,54 @@ def row(name: str, pred: torch.Tensor, maps: torch.Tensor, setup) -> tuple[str, 
     return name, map_rmse(pred, maps), relight_rmse(pred, maps, setup)
 
 
+def material_group(info: dict) -> str:
+    """A held-out material's group for the per-family tables: its v2 family, and for a classic
+    (v1) material what its one or two layers are (``generate_with_info``'s ``metal_a``/``metal_b``,
+    ``None`` for an absent second layer)."""
+    if info["family"] != "classic":
+        return info["family"]
+    layers = {info["metal_a"], info["metal_b"]} - {None}
+    return "classic, " + ("metal and dielectric" if len(layers) == 2 else "metal" if True in layers
+                          else "dielectric")
+
+
+def per_material_average(pred: torch.Tensor, maps: torch.Tensor) -> torch.Tensor:
+    """``[B]`` float64: each material's average map RMSE."""
+    return torch.tensor([map_rmse(pred[k:k + 1], maps[k:k + 1])["average"] for k in range(len(maps))],
+                        dtype=torch.float64)
+
+
+def group_table(title: str, groups: list[str], pred: torch.Tensor, reference: torch.Tensor,
+                maps: torch.Tensor) -> list[str]:
+    """Markdown lines: per group (in first-seen order) its size, the model's per-map RMSE, its average
+    with the standard error over the group's materials, and ``reference``'s (the mean maps) average."""
+    lines = [title, "", "| group | materials | normal | diffuse | roughness | specular | average (+- s.e.) "
+             "| mean maps | model / mean maps |", "|---|---|---|---|---|---|---|---|---|"]
+    model_avg, reference_avg = per_material_average(pred, maps), per_material_average(reference, maps)
+    for group in dict.fromkeys(groups):
+        idx = [k for k, g in enumerate(groups) if g == group]
+        m = map_rmse(pred[idx], maps[idx])
+        values = model_avg[idx]
+        se = float(values.std() / len(idx) ** 0.5) if len(idx) > 1 else float("nan")
+        lines.append(f"| {group} | {len(idx)} | {m['normal']:.4f} | {m['diffuse']:.4f} | {m['roughness']:.4f} | "
+                     f"{m['specular']:.4f} | {float(values.mean()):.4f} +- {se:.4f} | "
+                     f"{float(reference_avg[idx].mean()):.4f} | "
+                     f"{float(values.mean() / reference_avg[idx].mean()):.2f} |")
+    return lines
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--model", default=None, help="model file (default: the shipped one)")
     p.add_argument("--count", type=int, default=24)
     p.add_argument("--cache", default="/tmp/bench_cache")
+    p.add_argument("--no-v2", action="store_true", help="skip the held-out seeds under the widened generator")
     args = p.parse_args()
     model = load_model(args.model)
     size = int(model.info.get("size", 128))
     seeds = procedural.test_seeds(args.count)
-    maps = procedural.generate_batch(seeds, size)
+    drawn = [procedural.generate_with_info(seed, size) for seed in seeds]
+    maps = torch.stack([m for m, _ in drawn])
     names, outside = outside_set.outside_materials(size)
     start = time.perf_counter()
     exact, cached = exact_inputs(model, maps, seeds, Path(args.cache))
@@ -123,8 +169,27 @@ def main() -> None:
             row(f"outside set, mean maps ({MEAN_MAPS_MATERIALS} training materials, no image)",
                 baselines.predict_mean_maps(mean, outside), outside, model.setup)]
     ratio = rows[3][1]["average"] / rows[4][1]["average"]
+    held_out_mean = baselines.predict_mean_maps(mean, maps)
+    family_lines = group_table("Held-out, today's generator (v1), by layers (exact-rendered inputs):",
+                               [material_group(info) for _, info in drawn], pred_exact, held_out_mean, maps)
+    if not args.no_v2:
+        drawn_v2 = [procedural.generate_with_info(seed, size, "v2") for seed in seeds]
+        maps_v2 = torch.stack([m for m, _ in drawn_v2])
+        start = time.perf_counter()
+        exact_v2, cached_v2 = exact_inputs(model, maps_v2, seeds, Path(args.cache))
+        v2_seconds = time.perf_counter() - start
+        pred_v2 = predict_batched(model, exact_v2)
+        family_lines += [""] + group_table(
+            f"The same seeds under the widened generator (v2), by family (exact-rendered inputs; "
+            f"{v2_seconds:.0f} s, all cached: {cached_v2}; classic draws are the v1 materials above):",
+            [material_group(info) for _, info in drawn_v2], pred_v2, baselines.predict_mean_maps(mean, maps_v2),
+            maps_v2)
+        m = map_rmse(pred_v2, maps_v2)
+        family_lines += ["", f"v2 set as a whole: average map RMSE {m['average']:.4f} (mean maps "
+                         f"{map_rmse(baselines.predict_mean_maps(mean, maps_v2), maps_v2)['average']:.4f})."]
     lines = [f"Command: `python benchmarks/bench_model.py{' --model ' + args.model if args.model else ''} "
-             f"--count {args.count}`; model: {model.info}; {len(seeds)} held-out procedural materials "
+             f"--count {args.count}{' --no-v2' if args.no_v2 else ''}`; model: {model.info}; "
+             f"{len(seeds)} held-out procedural materials "
              f"(seeds {seeds[0]}..{seeds[-1]}) and the {len(names)} materials of the frozen outside set "
              f"(`reconstruct/outside_set.py`) at {size} x {size}; exact inputs took {exact_seconds:.0f} s "
              f"and {outside_seconds:.0f} s (all cached: {cached}, {outside_cached}).", "",
@@ -133,6 +198,7 @@ def main() -> None:
     for name, m, relit in rows:
         lines.append(f"| {name} | {m['normal']:.4f} | {m['diffuse']:.4f} | {m['roughness']:.4f} | "
                      f"{m['specular']:.4f} | {m['average']:.4f} | {relit:.4f} |")
+    lines += [""] + family_lines
     lines += ["", f"Outside set: the model's average map RMSE is {ratio:.2f}x the best constant material's "
               "(issue 15's target: <= 0.8x, then 0.5x). Per material (average map RMSE):", "",
               "| outside material | model | best constant | mean maps |", "|---|---|---|---|"]
