@@ -26,13 +26,30 @@ Targets (issue 16): re-render error <= 0.5x the network's; average map RMSE <= 0
 worse; novel lights better; a 256 x 256 sample in <= 30 s; from the truth on LTC inputs within
 0.01.
 
-    python benchmarks/bench_refine.py [--count 6] [--photos 3] [--cache /tmp/bench_cache] [--no-write]
+Two more parts, each its own block inside the section (``--part``; ``main`` is the above):
+
+- ``tiled``: a 512 x 512 sample (a held-out material's LTC render, the network's prediction on its
+  25 tiles) refined as a whole (``refine``, what ``svbrdf-run`` does up to
+  ``refine.WHOLE_MAX_PIXELS``) and tile by tile (``refine_tiled``, ``--refine-tiles``), under the
+  default limit and without it: time, steps, re-render error, map RMSE and the refinement's peak
+  memory (each run in a fresh process, its peak resident memory reset after the kernels are built);
+- ``study``: why the maps do not get better, on *tuning* materials (training-range seeds
+  ``TUNING_SEED_START + k``, none of the benchmark's, never the outside set), at 64 x 64
+  (``--study-size``) with exact inputs: a linearised analysis at the network's maps (how much of each map's error the
+  image sees at all, and what the best linear estimators would reach) and the refinement under
+  other prior widths, image sigma, smoothness, free maps and a low-resolution correction, per map
+  with the direction the correction takes against the error.
+
+    python benchmarks/bench_refine.py [--part main|tiled|study|all] [--count 6] [--photos 3]
+                                      [--tuning 6] [--study-size 64] [--cache /tmp/bench_cache] [--no-write]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing
+import re
 import statistics
 import sys
 import tempfile
@@ -51,12 +68,15 @@ from ltcrender.exact import render_point_light  # noqa: E402
 from reconstruct import load_model, procedural  # noqa: E402
 from reconstruct.metrics import map_rmse  # noqa: E402
 from reconstruct.outside_set import outside_materials  # noqa: E402
-from reconstruct.refine import RefineOptions, refine  # noqa: E402
+from reconstruct.refine import RefineOptions, refine, refine_tiled, rerender_error  # noqa: E402
 from reconstruct.relight import relight_lights  # noqa: E402
 
 SECTION = "refine"
+PARTS = ("main", "tiled", "study")
 MAPS = ("normal", "diffuse", "roughness", "specular")
 RERENDER_TARGET, MAP_TARGET = 0.5, 0.85
+TILED_SIZE = 512
+TUNING_SEED_START = 500_000_000  # training range, far beyond the ~10^5 seeds the shipped model saw
 
 
 def novel_light_error(maps: torch.Tensor, truth: torch.Tensor, setup) -> float:
@@ -129,21 +149,11 @@ def table(title: str, rows: list[dict]) -> tuple[list[str], dict]:
     return lines, pooled
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                epilog="example: python benchmarks/bench_refine.py --count 3 --photos 1 --no-write")
-    p.add_argument("--count", type=int, default=6, help="held-out materials (default 6)")
-    p.add_argument("--photos", type=int, default=3, help="simulated photos (default 3; 0: none)")
-    p.add_argument("--outside", type=int, default=17, help="outside-set materials (default all 17)")
-    p.add_argument("--cache", type=Path, default=Path("/tmp/bench_cache"))
-    p.add_argument("--no-write", action="store_true")
-    args = p.parse_args(argv)
+def main_part(args, model, header: list[str]) -> str:
+    """The per-material tables, from the truth and 256 x 256 (module docstring)."""
     import bench_model
     import bench_run
 
-    header = machine_lines([str(Path(__file__).relative_to(ROOT)), *argv])
-    model = load_model()
     size = int(model.info.get("size", 128))
     default, known = RefineOptions(), RefineOptions(gains=False)
     body = ["## Refinement against the photo (`benchmarks/bench_refine.py`)", "", *header, ""]
@@ -222,11 +232,347 @@ def main(argv: list[str] | None = None) -> int:
              f"all 200 steps without the limit: {untimed.seconds:.1f} s, re-render "
              f"{float(untimed.error_after[0]):.4f}, "
              f"map RMSE {map_rmse(untimed.svbrdf, big_truth)['average']:.4f}.", "", load_line("at end")]
-    text = "\n".join(body)
-    print(text)
-    if not args.no_write:
-        write_section(ROOT / "BENCHMARKS.md", SECTION, text)
-        print(f"wrote the {SECTION!r} section of BENCHMARKS.md", file=sys.stderr)
+    return "\n".join(body)
+
+
+# --------------------------------------------------------------------------- 512 x 512, whole and tiled
+def _status_kib(field: str) -> int:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            return int(line.split()[1])
+    return -1
+
+
+def tiled_run(job: dict) -> dict:
+    """One refinement of the tiled part, in a fresh process (``job``: the inputs, ``tiles``, the
+    options): its figures and its peak resident memory above the start's."""
+    import torch as t
+
+    from ltcrender import render as render_
+
+    maps, photo, pattern, setup = job["net"], job["photo"], job["pattern"], job["setup"]
+    corner = maps[..., :1, :1].clone().requires_grad_(True)  # kernels built, torch.optim imported
+    render_(corner, pattern, setup).sum().backward()
+    t.optim.Adam([corner])
+    try:  # reset the peak resident memory (VmHWM) to the current, so the peak is the refinement's
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        pass
+    base = _status_kib("VmRSS")
+    if job["tiles"]:
+        result = refine_tiled(maps, photo, pattern, setup, job["tile"], job["options"])
+    else:
+        result = refine(maps, photo, pattern, setup, job["options"])
+    return {"svbrdf": result.svbrdf, "steps": result.steps, "tiles": result.tiles, "seconds": result.seconds,
+            "stopped": result.stopped, "before": float(result.error_before[0]), "after": float(result.error_after[0]),
+            "memory_mib": (_status_kib("VmHWM") - base) / 1024}
+
+
+def tiled_part(args, model, header: list[str]) -> str:
+    """512 x 512 as a whole and tile by tile (module docstring)."""
+    from reconstruct.inference import predict_maps, tile_layout, training_size
+
+    seed = procedural.test_seeds(1)[0]
+    truth = procedural.generate(seed, TILED_SIZE)[None]
+    # the online render as the input: an exact one at 512 x 512 takes hours here
+    photo = render(truth, model.pattern, model.setup)
+    with torch.no_grad():
+        net = predict_maps(model, photo, size=TILED_SIZE)
+    tile = training_size(model)
+    n = len(tile_layout(TILED_SIZE, tile))
+    variants = [("whole sample, 200 steps, 30 s (svbrdf-run --size 512 --refine)", False, RefineOptions()),
+                ("tiles, 200 steps in all, 30 s (--refine-tiles)", True, RefineOptions()),
+                (f"tiles, {200 * n} steps (200 a tile), 30 s", True, RefineOptions(steps=200 * n)),
+                ("whole sample, 200 steps, no time limit", False, RefineOptions(time_limit=None)),
+                (f"tiles, {200 * n} steps (200 a tile), no time limit", True,
+                 RefineOptions(steps=200 * n, time_limit=None))]
+    net_rmse, net_light = map_rmse(net, truth), novel_light_error(net, truth, model.setup)
+    lines = ["### 512 x 512: the whole sample or tile by tile", "", *header, "",
+             f"One held-out material ({seed}) at {TILED_SIZE} x {TILED_SIZE}, its LTC render as the input (an exact "
+             f"one takes hours here), the network's prediction on its {n} tiles of {tile} x {tile}; each refinement in "
+             "a fresh process. Memory: the refinement's peak resident memory above the process's before it "
+             f"(the kernels built). The network alone: average map RMSE {net_rmse['average']:.4f}, novel lights "
+             f"{net_light:.4f}.", "",
+             "| refinement | steps | seconds (stopped by) | re-render net -> refined | avg map RMSE | novel lights "
+             "| peak memory |", "|---|---|---|---|---|---|---|"]
+    context = multiprocessing.get_context("spawn")
+    for label, tiles, options in variants:
+        job = {"net": net, "photo": photo, "pattern": model.pattern, "setup": model.setup, "tiles": tiles,
+               "tile": tile, "options": options}
+        with context.Pool(1) as pool:
+            r = pool.apply(tiled_run, (job,))
+        rmse = map_rmse(r["svbrdf"], truth)["average"]
+        on = f" on {r['tiles']} tiles" if r["tiles"] > 1 else ""
+        lines.append(f"| {label} | {r['steps']}{on} | "
+                     f"{r['seconds']:.1f} ({r['stopped']}) | {r['before']:.4f} -> {r['after']:.4f} "
+                     f"({r['after'] / r['before']:.2f}x) | {rmse:.4f} ({rmse / net_rmse['average']:.2f}x) | "
+                     f"{novel_light_error(r['svbrdf'], truth, model.setup):.4f} | {r['memory_mib']:.0f} MiB |")
+        print(f"tiled part: {label} done", file=sys.stderr, flush=True)
+    lines += ["", load_line("at end")]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- why the maps do not move
+def parameter_error(start: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
+    """``[B, H, W, 9]``: ``truth - start`` in the Jacobian's encoded parameters
+    (``identifiability.local_jacobian``: the normal as two offsets along its tangent basis, a unit
+    offset one unit of encoded normal; then encoded diffuse, roughness, encoded specular)."""
+    from reconstruct.identifiability import _tangent_basis, encoded_parts
+
+    t1, t2 = _tangent_basis(start[:, 0:3])
+    d = truth[:, 0:3] - start[:, 0:3]
+    es, et = encoded_parts(start), encoded_parts(truth)
+    return torch.cat([(d * t1).sum(1, keepdim=True) / 2, (d * t2).sum(1, keepdim=True) / 2,
+                      *(et[m] - es[m] for m in ("diffuse", "roughness", "specular"))], 1).permute(0, 2, 3, 1)
+
+
+def parameter_rmse(e: torch.Tensor) -> dict[str, float]:
+    """Per-map RMSE (per encoded channel, as ``map_rmse``) of a parameter error ``[..., 9]``; the
+    normal's from its two tangent offsets (its radial part is second order)."""
+    from reconstruct.identifiability import PARAMETER_SLICES
+
+    out = {m: float((e[..., PARAMETER_SLICES[m]] ** 2).sum(-1).mean().div(1 if m == "roughness" else 3).sqrt())
+           for m in MAPS}
+    out["average"] = sum(out.values()) / len(MAPS)
+    return out
+
+
+def linear_study(net: torch.Tensor, truth: torch.Tensor, photo: torch.Tensor, model) -> list[tuple[str, dict]]:
+    """The network's maps linearised (module docstring): rows ``(label, per-map RMSE or share)``.
+
+    Each pixel's whitened Jacobian ``J`` (3 x 9, the refinement's noise: ``image_sigma``) at the
+    network's maps; ``e`` the network's parameter error. *Seen*: the share of each map's squared
+    error in the row space of ``J`` (what the image responds to at all). Then the linear MAP update
+    ``delta = W J^T (J W J^T + I)^-1 y`` with ``y`` the error's image, either its linearisation
+    ``J e`` (a renderer linear in the maps) or the actual residual ``(photo - render(net)) / sigma``,
+    for ``W`` the refinement's prior widths, the network's actual error scale per map (the best
+    diagonal prior), the error's full covariance (the best linear estimator, Wiener), and that for a
+    correction constant over 2 x 2 pixels (the pixels' errors inside a block as part of the noise)."""
+    from reconstruct.identifiability import NOISE_RELATIVE, PARAMETER_SLICES, Oracle, local_jacobian, noise_sigma
+    from reconstruct.refine import IMAGE_SIGMA, PRIOR_SIGMA
+
+    jac = local_jacobian(net, Oracle(model.pattern, model.setup)).double()
+    sigma = (noise_sigma(photo) * (IMAGE_SIGMA / NOISE_RELATIVE)).permute(0, 2, 3, 1)[..., None].double()
+    jw = jac / sigma
+    e = parameter_error(net, truth).double()
+    with torch.no_grad():
+        residual = ((photo - render(net, model.pattern, model.setup)).permute(0, 2, 3, 1)[..., None].double()
+                    / sigma)
+    rows = [("network", parameter_rmse(e))]
+    seen = (torch.linalg.pinv(jw) @ jw @ e[..., None])[..., 0]
+    rows.append(("share of the error the image sees",
+                 {m: float((seen[..., PARAMETER_SLICES[m]] ** 2).sum() / (e[..., PARAMETER_SLICES[m]] ** 2).sum())
+                  for m in MAPS}))
+    scale = {m: v * (math.sqrt(1.5) if m == "normal" else 1) for m, v in parameter_rmse(e).items()}
+    order = ["normal"] * 2 + ["diffuse"] * 3 + ["roughness"] + ["specular"] * 3
+    def diagonal(values) -> torch.Tensor:
+        return torch.diag(torch.tensor([dict(zip(MAPS, values, strict=True))[m] ** 2 for m in order],
+                                       dtype=torch.float64))
+
+    widths = {"before": diagonal(BEFORE_STUDY), "shipped": diagonal(PRIOR_SIGMA),
+              "error scale": torch.diag(torch.tensor([scale[m] ** 2 for m in order], dtype=torch.float64)),
+              "covariance": (e.reshape(-1, 9, 1) @ e.reshape(-1, 1, 9)).mean(0)}
+    eye = torch.eye(3, dtype=torch.float64)
+    for source, y in (("linearised image", jw @ e[..., None]), ("actual residual", residual)):
+        for name, label in (("before", f"widths {BEFORE_STUDY}"), ("shipped", f"widths {PRIOR_SIGMA} (shipped)"),
+                            ("error scale", "the error's scale per map"),
+                            ("covariance", "the error's covariance (Wiener)")):
+            if name == "shipped" and tuple(PRIOR_SIGMA) == BEFORE_STUDY:
+                continue
+            w = widths[name]
+            delta = (w @ jw.transpose(-1, -2) @ torch.linalg.solve(jw @ w @ jw.transpose(-1, -2) + eye, y))[..., 0]
+            rows.append((f"linear update, {label}, {source}", parameter_rmse(e - delta)))
+        rows.append((f"linear update, 2 x 2 blocks, covariance, {source}",
+                     parameter_rmse(e - _block_update(jw, e, y, 2))))
+    return rows
+
+
+def _block_update(jw: torch.Tensor, e: torch.Tensor, y: torch.Tensor, k: int) -> torch.Tensor:
+    """The Wiener update of a correction constant over ``k x k`` blocks, the error's variation inside
+    a block counted as noise: ``[B, H, W, 9]``."""
+    b, h, w = e.shape[:3]
+
+    def blocks(t: torch.Tensor) -> torch.Tensor:  # [B, H, W, ...] -> [B, H/k, W/k, k*k, ...]
+        t = t.reshape(b, h // k, k, w // k, k, *t.shape[3:]).transpose(2, 3)
+        return t.reshape(b, h // k, w // k, k * k, *t.shape[5:])
+
+    means = blocks(e).mean(3)
+    inside = blocks(e) - means[:, :, :, None]
+    cov_means = (means.reshape(-1, 9, 1) @ means.reshape(-1, 1, 9)).mean(0)
+    cov_inside = (inside.reshape(-1, 9, 1) @ inside.reshape(-1, 1, 9)).mean(0)
+    jb = blocks(jw)
+    noise = torch.linalg.inv(torch.eye(3, dtype=torch.float64) + jb @ cov_inside @ jb.transpose(-1, -2))
+    lhs = (jb.transpose(-1, -2) @ noise @ jb).sum(3) + torch.linalg.inv(cov_means)
+    rhs = (jb.transpose(-1, -2) @ noise @ blocks(y)).sum(3)
+    delta = torch.linalg.solve(lhs, rhs)[..., 0]
+    return delta[:, :, None, :, None, :].expand(b, h // k, k, w // k, k, 9).reshape(b, h, w, 9)
+
+
+def low_resolution(net: torch.Tensor, photo: torch.Tensor, model, factor: int, options: RefineOptions):
+    """The refinement of a correction field at ``1 / factor`` of the resolution: the problem
+    area-downsampled, refined there, its correction (slopes and logits) upsampled bilinearly onto the
+    network's maps. Returns the maps and the gains."""
+    from reconstruct.identifiability import MAPS as ALL
+    from reconstruct.identifiability import MapParameters
+    from reconstruct.refine import _area_half, _downsample_maps
+
+    small, target = net, photo
+    while small.shape[-1] > net.shape[-1] // factor:
+        small, target = _downsample_maps(small), _area_half(target)
+    r = refine(small, target, model.pattern, model.setup, options)
+    correction = MapParameters(r.svbrdf, ALL).pixel.detach() - MapParameters(small, ALL).pixel.detach()
+    correction = torch.nn.functional.interpolate(correction, size=net.shape[-2:], mode="bilinear", align_corners=False)
+    fine = MapParameters(net, ALL)
+    with torch.no_grad():
+        fine.pixel.add_(correction)
+        return fine.maps().detach(), r.gains
+
+
+BEFORE_STUDY = (0.05, 0.3, 0.1, 0.03)  # refine.PRIOR_SIGMA before this study
+STUDY_CONFIGS: list[tuple[str, dict]] = [
+    ("widths before the study (0.05, 0.3, 0.1, 0.03)", {"prior_sigma": BEFORE_STUDY}),
+    ("those x 0.5", {"prior_sigma": tuple(0.5 * w for w in BEFORE_STUDY)}),
+    ("those x 2", {"prior_sigma": tuple(2 * w for w in BEFORE_STUDY)}),
+    ("those, image_sigma 0.15", {"prior_sigma": BEFORE_STUDY, "image_sigma": 0.15}),
+    ("those, smoothness 0", {"prior_sigma": BEFORE_STUDY, "smoothness": 0.0}),
+    ("those, smoothness 100", {"prior_sigma": BEFORE_STUDY, "smoothness": 100.0}),
+    ("those, normal fixed", {"prior_sigma": BEFORE_STUDY, "free": ("diffuse", "roughness", "specular")}),
+    ("those, diffuse and roughness only", {"prior_sigma": BEFORE_STUDY, "free": ("diffuse", "roughness")}),
+    ("those, known gains", {"prior_sigma": BEFORE_STUDY, "gains": False}),
+    ("those, low-resolution correction (1/4)", {"prior_sigma": BEFORE_STUDY, "low": 4, "levels": 1}),
+    ("the error's scale (0.09, 0.09, 0.16, 0.13)", {"prior_sigma": (0.09, 0.09, 0.16, 0.13)}),
+    ("half of it (0.045, 0.045, 0.08, 0.065)", {"prior_sigma": (0.045, 0.045, 0.08, 0.065)}),
+    ("(0.045, 0.03, 0.08, 0.03)", {"prior_sigma": (0.045, 0.03, 0.08, 0.03)}),
+    ("(0.045, 0.03, 0.08, 0.03), 600 steps", {"prior_sigma": (0.045, 0.03, 0.08, 0.03), "steps": 600}),
+    ("as shipped (refine.PRIOR_SIGMA)", {}),
+]
+
+
+def study_part(args, model, header: list[str]) -> str:
+    """Why the maps do not get better, on tuning materials (module docstring)."""
+    import bench_model
+
+    from reconstruct.evaluation import resample_maps
+    from reconstruct.identifiability import encoded_parts
+    from reconstruct.inference import predict_maps
+
+    size = args.study_size
+    seeds = [TUNING_SEED_START + k for k in range(args.tuning)]
+    # made at the model's 128 and area-downsampled (exact renders at 128 take minutes each here)
+    truth = torch.stack([resample_maps(procedural.generate(s, int(model.info.get("size", 128))), size) for s in seeds])
+    photo, _ = bench_model.exact_renders(truth, seeds, model.pattern, model.setup, model.pattern_kind, args.cache)
+    with torch.no_grad():  # the network on each photo as svbrdf-run runs it (resampled to its size), back to size
+        net = torch.stack([resample_maps(predict_maps(model, photo[k:k + 1])[0], size) for k in range(len(seeds))])
+    lines = ["### Why the maps do not get better: a study on tuning materials", "", *header, "",
+             f"{len(seeds)} training-range materials (seeds {seeds[0]}..{seeds[-1]}: none of the benchmark's, not the "
+             f"outside set), made at 128 x 128 and area-downsampled to {size} x {size}, exact-rendered inputs, the "
+             "shipped model's maps (its prediction from each photo, resampled to its 128 x 128 and back). "
+             "Cells of the linearised "
+             "analysis: per-map RMSE in the Jacobian's parameters (the normal's from its tangent offsets), or the "
+             "share of each map's squared error in the row space of the pixel's Jacobian.", "",
+             "| linearised at the network's maps | normal | diffuse | roughness | specular | average |",
+             "|---|---|---|---|---|---|"]
+    linear = linear_study(net, truth, photo, model)
+    for label, v in linear:
+        cells = " | ".join(f"{v[m]:.4f}" if "share" not in label else f"{100 * v[m]:.0f} %" for m in MAPS)
+        average = f"{v['average']:.4f}" if "average" in v else ""
+        lines.append(f"| {label} | {cells} | {average} |")
+    print("study: linear analysis done", file=sys.stderr, flush=True)
+    net_rmse, net_light = map_rmse(net, truth), novel_light_error(net, truth, model.setup)
+    lines += ["", "The refinement (200 steps, no time limit unless a row says otherwise) under other settings: each "
+              "map's RMSE against the network's, and in brackets the cosine between the correction (refined - "
+              "network, encoded) and the network's error (truth - network): positive where it moves towards the "
+              f"truth. The network alone: average map RMSE {net_rmse['average']:.4f}, novel lights {net_light:.4f}.",
+              "", "| setting | re-render net -> refined | avg map RMSE | " + " | ".join(MAPS)
+              + " | novel lights |", "|---|---|---|" + "---|" * len(MAPS) + "---|"]
+    enc_net, enc_truth = encoded_parts(net), encoded_parts(truth)
+    ratios = []
+    from reconstruct.refine import PRIOR_SIGMA
+
+    for label, change in STUDY_CONFIGS:
+        if not change and tuple(PRIOR_SIGMA) == BEFORE_STUDY:
+            continue  # the first row
+        change = dict(change)
+        low = change.pop("low", None)
+        options = RefineOptions(time_limit=None, **change)
+        if low:
+            maps, gains = low_resolution(net, photo, model, low, options)
+        else:
+            result = refine(net, photo, model.pattern, model.setup, options)
+            maps, gains = result.svbrdf, result.gains
+        before = float(rerender_error(net, photo, model.pattern, model.setup).mean())
+        after = float(rerender_error(maps, photo, model.pattern, model.setup, gains).mean())
+        rmse, enc = map_rmse(maps, truth), encoded_parts(maps)
+        cells = []
+        for m in MAPS:
+            error, correction = enc_truth[m] - enc_net[m], enc[m] - enc_net[m]
+            cosine = float((error * correction).sum() / (error.norm() * correction.norm()).clamp_min(1e-12))
+            cells.append(f"{rmse[m] / net_rmse[m]:.3f}x ({cosine:+.2f})")
+        ratios.append((rmse["average"] / net_rmse["average"], label))
+        lines.append(f"| {label} | {before:.4f} -> {after:.4f} | {ratios[-1][0]:.3f}x | "
+                     + " | ".join(cells) + f" | {novel_light_error(maps, truth, model.setup) / net_light:.3f}x |")
+        print(f"study: {label} done", file=sys.stderr, flush=True)
+    table = dict(linear)
+    wiener = {source: table[f"linear update, the error's covariance (Wiener), {source}"]["average"]
+              / table["network"]["average"] for source in ("linearised image", "actual residual")}
+    seen = table["share of the error the image sees"]
+    lines += ["", f"In short: the image sees {100 * min(seen[m] for m in MAPS):.0f} to "
+              f"{100 * max(seen[m] for m in MAPS):.0f} % of each map's error; the best linear estimator, knowing the "
+              f"error's covariance, would reach {wiener['linearised image']:.3f}x of the network's average map RMSE "
+              f"if the renderer were linear in the maps, and reaches {wiener['actual residual']:.3f}x from the actual "
+              f"residual; the refinement's settings span {min(ratios)[0]:.3f}x ({min(ratios)[1]}) to "
+              f"{max(ratios)[0]:.3f}x ({max(ratios)[1]}) against the issue's 0.85x.", "", load_line("at end")]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- parts and the section
+def _nested_blocks(text: str) -> list[str]:
+    """The parts' blocks (``<!-- refine-NAME:begin -->`` ... ``end``) inside the refine section."""
+    i, j = text.find(f"<!-- {SECTION}:begin -->"), text.find(f"<!-- {SECTION}:end -->")
+    inside = text[i:j] if 0 <= i < j else ""
+    return [m.group(0) for m in re.finditer(r"<!-- (refine-[a-z]+):begin -->.*?<!-- \1:end -->", inside, re.S)]
+
+
+def write_part(part: str, text: str) -> None:
+    """The main part replaces the section and keeps the other parts' blocks; another part replaces
+    its own block inside the section (made at the section's end the first time)."""
+    md = ROOT / "BENCHMARKS.md"
+    current = md.read_text() if md.exists() else ""
+    blocks = _nested_blocks(current)
+    if part == "main":
+        write_section(md, SECTION, "\n\n".join([text.rstrip(), *blocks]))
+        return
+    name = f"{SECTION}-{part}"
+    if not any(b.startswith(f"<!-- {name}:begin -->") for b in blocks):
+        i, j = current.find(f"<!-- {SECTION}:begin -->"), current.find(f"<!-- {SECTION}:end -->")
+        if not 0 <= i < j:
+            raise SystemExit(f"BENCHMARKS.md has no {SECTION!r} section: run --part main first")
+        body = current[i + len(f"<!-- {SECTION}:begin -->"):j].strip("\n")
+        write_section(md, SECTION, f"{body}\n\n<!-- {name}:begin -->\n<!-- {name}:end -->")
+    write_section(md, name, text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                epilog="example: python benchmarks/bench_refine.py --count 3 --photos 1 --no-write")
+    p.add_argument("--part", choices=(*PARTS, "all"), default="main", help="which part (default main)")
+    p.add_argument("--count", type=int, default=6, help="held-out materials (default 6)")
+    p.add_argument("--photos", type=int, default=3, help="simulated photos (default 3; 0: none)")
+    p.add_argument("--outside", type=int, default=17, help="outside-set materials (default all 17)")
+    p.add_argument("--tuning", type=int, default=6, help="study: tuning materials (default 6)")
+    p.add_argument("--study-size", type=int, default=64, help="study: map size (default 64)")
+    p.add_argument("--cache", type=Path, default=Path("/tmp/bench_cache"))
+    p.add_argument("--no-write", action="store_true")
+    args = p.parse_args(argv)
+    header = machine_lines([str(Path(__file__).relative_to(ROOT)), *argv])
+    model = load_model()
+    for part in PARTS if args.part == "all" else (args.part,):
+        text = {"main": main_part, "tiled": tiled_part, "study": study_part}[part](args, model, header)
+        print(text)
+        if not args.no_write:
+            write_part(part, text)
+            print(f"wrote the {part!r} part of the {SECTION!r} section of BENCHMARKS.md", file=sys.stderr)
     return 0
 
 

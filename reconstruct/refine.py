@@ -33,6 +33,20 @@ and setup match the rectified photo, as a MAP estimate:
   its share hands on to the next, so that the finest level is always reached).
 
 ``refine(..., steps=0)`` returns the start unchanged.
+
+:func:`refine_tiled` refines a sample on the tiles the network's tiled prediction ran on
+(``reconstruct.inference.tile_layout``), each rendered at its place in the capture
+(:func:`window_setup`) and fitting the blended maps of its window, with the whole sample's gains:
+bounded memory, the same objective; at 512 x 512 the whole sample at once fitted the photo better
+in the same time (BENCHMARKS.md, refine), so ``svbrdf-run`` tiles only above
+:data:`WHOLE_MAX_PIXELS`.
+
+What it cannot do (BENCHMARKS.md, refine, the study): lower the average map RMSE much. One RGB
+value per pixel sees 7 to 24 % of the network's error (the row space of the pixel's Jacobian), and
+the renderer's response to the rest is far from linear; every prior width, noise level, smoothness,
+set of free maps and low-resolution correction tried on tuning materials stayed between 0.99 and
+1.14 times the network's average map RMSE, and the widths nearest 0.99 fitted the photo 2.5 to 3.6
+times less closely than the shipped ones.
 """
 
 from __future__ import annotations
@@ -58,8 +72,8 @@ from .inference import Tile, TileBlend, tile_layout
 REFINE_STEPS = 200  # svbrdf-run --refine without a number
 TIME_LIMIT_S = 30.0
 # svbrdf-run refines a sample of at most this many pixels at once, a larger one on the inference's
-# tiles: at 512 x 512 the whole sample fitted the photo better in the same time (BENCHMARKS.md,
-# refine) and took 1.1 GB; the memory grows with the pixels, the tiles' does not
+# tiles: at 512 x 512 the whole sample fitted the photo twice as closely in the same 30 s
+# (BENCHMARKS.md, refine), in 650 MiB against the tiles' 190 MiB; its memory grows with the pixels
 WHOLE_MAX_PIXELS = 1024 * 1024
 LR = 0.05  # Adam's rate on the slopes and logits
 PRIOR_SIGMA = (0.05, 0.3, 0.1, 0.03)  # per encoded channel of normal, diffuse, roughness, specular
