@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import sys
 
-from cli.common import Parser, Progress, positive_int, run
+from cli.common import Parser, Progress, non_negative_int, positive_int, run
 
 EXAMPLE = """example:
   svbrdf-train --config configs/shipped.toml --out runs/shipped
@@ -13,6 +13,7 @@ EXAMPLE = """example:
   svbrdf-train --out runs/try --resume            # continue from runs/try/checkpoint.pt
   torchrun --nproc-per-node 2 -m cli.svbrdf_train --out runs/ddp --steps 100
   svbrdf-train --config configs/paper.toml --device cuda --out runs/paper
+  svbrdf-train --config configs/paper.toml --device cuda --renderer oracle --workers 8 --out runs/paper
   svbrdf-train --print-config > my.toml
 """
 
@@ -30,6 +31,10 @@ def build_parser() -> Parser:
     p.add_argument("--seed", type=int, help="random seed")
     p.add_argument("--device", help="auto | cpu | cuda | cuda:N: where the network, critic, losses and pattern "
                    "live (auto: CUDA if available; under torchrun cuda is the rank's LOCAL_RANK GPU)")
+    p.add_argument("--renderer", help="opencl | oracle: the OpenCL op on the host's OpenCL device (default; "
+                   "LTCRENDER_DEVICE picks the device) or the torch oracle on --device")
+    p.add_argument("--workers", type=non_negative_int, help="data worker processes making the next batches "
+                   "(0: in the training process; the batches are the same for any number)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt if present")
     return p
 
@@ -41,7 +46,8 @@ def main(argv: list[str] | None = None) -> int:
         from reconstruct import training
 
         overrides = {"out": args.out, "steps": args.steps, "size": args.size, "batch": args.batch,
-                     "pattern": args.pattern, "seed": args.seed, "device": args.device}
+                     "pattern": args.pattern, "seed": args.seed, "device": args.device,
+                     "renderer": args.renderer, "workers": args.workers}
         config = training.load_config(args.config, overrides)
         if args.print_config:
             sys.stdout.write(config.to_toml())

@@ -100,7 +100,14 @@ def render_for_loss(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSet
     """The rendering loss's renderer: ``[B, 10, H, W]`` maps under ``pattern [3, Hp, Wp]`` ->
     ``[B, 3, H, W]``, differentiable in the maps: the online renderer's OpenCL op
     (``ltcrender.render``, whose backward to the maps keeps ``sqrt(1 - cos theta_v)``'s derivative
-    finite at normal incidence, where the torch oracle's is infinite)."""
+    finite at normal incidence, where the torch oracle's is infinite).
+
+    It stays this op whatever the trainer's ``renderer``: with ``renderer = "oracle"`` the training
+    images come from the oracle on the device, but this loss differentiates in the *predicted*
+    maps, whose normals can face the camera exactly, and one infinite gradient there would end the
+    run (tests/test_losses.py shows the oracle's blowing up where this one stays finite). On a CUDA
+    device it is staged (``rendering_loss``'s ``staging``) and its time counted as ``"staging"``
+    and ``"network"``."""
     from ltcrender import render
 
     return render(maps, pattern, setup)

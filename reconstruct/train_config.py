@@ -23,6 +23,9 @@ from .network import DEFAULT_NET_CONFIG, SVBRDFNet
 from .staging import check_device_name
 
 LR_SCHEDULES = ("constant", "cosine")
+# The trainer's renderer (reconstruct/training.py docstring): the OpenCL op on the host's OpenCL
+# device (staged from a CUDA device), or the torch oracle on the training device itself.
+RENDERERS = ("opencl", "oracle")
 # Former key names still read (configs/shipped_v2.toml and its run say data_workers).
 CONFIG_ALIASES = {"data_workers": "workers"}
 
@@ -76,6 +79,7 @@ class TrainConfig:
     workers: int = 0  # torch.utils.data processes making the next batches (0: in the training process)
     device: str = "auto"  # auto | cpu | cuda | cuda:N (reconstruct/training.py docstring)
     amp: bool = False  # bf16 autocast of the network's forward, CUDA only (reconstruct/training.py docstring)
+    renderer: str = "opencl"  # or "oracle": ltcrender.torch_ltc on the device (reconstruct/training.py docstring)
     network: dict = field(default_factory=lambda: dict(DEFAULT_NET_CONFIG))
     setup: dict = field(default_factory=lambda: CaptureSetup().to_dict())
 
@@ -107,6 +111,11 @@ class TrainConfig:
         if self.workers < 0:
             raise InputError(f"config: workers must be an integer >= 0, got {self.workers!r}")
         check_device_name(self.device)
+        if self.renderer not in RENDERERS:
+            raise InputError(f"config: renderer must be one of {', '.join(RENDERERS)}, got {self.renderer!r}")
+        if self.renderer == "oracle" and self.pattern == "point":
+            raise InputError('config: renderer = "oracle" renders a screen pattern; the point light (pattern = '
+                             '"point") has no oracle: use renderer = "opencl"')
         if not 0 <= self.lr_min < self.lr:
             raise InputError(f"config: lr_min must be in [0, lr), got {self.lr_min!r}")
         if not self.render_loss_weight >= 0:
@@ -245,4 +254,4 @@ def load_config(path: str | os.PathLike | None = None, overrides: dict | None = 
     return config
 
 
-__all__ = ["CONFIG_ALIASES", "LR_SCHEDULES", "TrainConfig", "load_config"]
+__all__ = ["CONFIG_ALIASES", "LR_SCHEDULES", "RENDERERS", "TrainConfig", "load_config"]

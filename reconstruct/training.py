@@ -34,6 +34,18 @@ the run it was before devices existed. Checkpoints hold CPU tensors and load on 
 resume is exact on the device that wrote the checkpoint (another device's arithmetic differs in
 the last bits). Distributed runs use NCCL on CUDA and gloo on the CPU.
 
+The renderer (``renderer``): ``"opencl"`` (the default) is the OpenCL op above, on the host's
+OpenCL device, which is PoCL or the one ``LTCRENDER_DEVICE`` names (a GPU's own OpenCL driver
+among them), staged from a CUDA device. ``"oracle"`` is the torch oracle
+(``ltcrender.torch_ltc.render_torch``, the same maths, tested against the kernels) on the training
+device itself: the maps cross to it once (``"staging"``), the pattern stays where it is, the image
+is made there, and autograd gives the pattern's gradient. Training and validation renders follow
+the setting; the rendering loss (``render_loss_weight``) keeps the OpenCL op, staged, because the
+oracle's gradient to the maps is infinite at normal incidence (``losses.render_for_loss``). The
+point light has no oracle (refused). ``timing_split``'s ``"render"`` is the forward render (on CUDA
+the oracle's queued work is waited for there, so it is not charged to the next phase); the
+renderer's backward runs inside ``"network"``'s ``backward()`` on either path.
+
 ``amp = true`` runs the reconstruction network's forward passes under bf16 autocast on CUDA; its
 prediction is cast back to float32 before the losses, and the critic, the losses, the renderer and
 the pattern's logits stay float32. On the CPU ``amp`` is refused (an InputError): no gain there has
@@ -56,6 +68,7 @@ import torch
 import torch.distributed as dist
 
 from ltcrender.geometry import CaptureSetup
+from ltcrender.torch_ltc import render_torch
 from svbrdf_base.errors import InputError
 from svbrdf_base.fileio import output_folder
 
@@ -69,7 +82,7 @@ from .run_log import CSV_FIELDS, VALIDATION_FIELDS, RunLog
 from .staging import Staging, resolve_device
 
 # The config and its TOML file live in train_config; importable from here as before.
-from .train_config import CONFIG_ALIASES, LR_SCHEDULES, TrainConfig, load_config
+from .train_config import CONFIG_ALIASES, LR_SCHEDULES, RENDERERS, TrainConfig, load_config
 
 
 def lr_factor(config: TrainConfig, step: int) -> float:
@@ -124,6 +137,7 @@ class Trainer:
         if self.device.type == "cuda":
             torch.cuda.set_device(self.device)
         self.staging = Staging(self.device)
+        self.oracle = config.renderer == "oracle"
         torch.manual_seed(config.seed)  # initial weights: the same on every rank (drawn on the CPU)
         self.net = SVBRDFNet(**config.network_config())
         self.memory_format = torch.channels_last if config.channels_last else torch.contiguous_format
@@ -196,9 +210,18 @@ class Trainer:
             intensity=float(s.intensity * max(0.2, 1 + rng.normal(0, c.perturb_intensity))))
 
     def render(self, maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
-        """The capture of host ``maps`` under ``pattern`` (on the device or the host), on the host:
-        the pattern crosses to the renderer through ``self.staging`` (a no-op on the CPU)."""
-        return patterns.render_under(maps, self.staging.to_host(pattern), setup, self.config.pattern)
+        """The capture of ``maps`` under ``pattern`` (either on the device or the host). OpenCL: on
+        the host, the pattern crossing to the renderer through ``self.staging`` (a no-op on the CPU).
+        Oracle: ``render_torch`` on the training device, host maps crossing through ``self.staging``
+        and the pattern moved there as it is (a learned one is there already)."""
+        if not self.oracle:
+            return patterns.render_under(maps, self.staging.to_host(pattern), setup, self.config.pattern)
+        if maps.device != self.device:
+            maps = self.staging.to_device(maps)
+        image = render_torch(maps, pattern.to(self.device), setup)
+        if self.device.type == "cuda":  # the queued GPU work counts as the render (timing_split)
+            torch.cuda.synchronize(self.device)
+        return image
 
     def autocast(self):
         """bf16 autocast around the network's forward when ``amp`` is on (CUDA only), else nothing."""
@@ -210,7 +233,8 @@ class Trainer:
         if not self.config.noise:
             return image
         g = torch.Generator().manual_seed(hash((self.config.seed, step, self.rank, 11)) & 0x7FFFFFFF)
-        return (image * (1 + self.config.noise * torch.randn(image.shape, generator=g))).clamp_min(0)
+        noise = torch.randn(image.shape, generator=g).to(image.device)  # drawn on the host on either renderer
+        return (image * (1 + self.config.noise * noise)).clamp_min(0)
 
     def set_learning_rates(self, step: int) -> None:
         factor = lr_factor(self.config, step)
@@ -229,15 +253,18 @@ class Trainer:
         t1 = time.perf_counter()
         staged = self.staging.seconds
         pattern = self.pattern()
-        # noise on the host, so that the image crosses to the device once
-        image = self.add_noise(self.render(host_maps, pattern, self.step_setup(step)), step)
+        # the oracle renders on the device, so its maps cross first; the OpenCL op renders host maps
+        maps = self.staging.to_device(host_maps) if self.oracle else None
+        # noise where the image is made, so that it crosses to the device once at most
+        image = self.add_noise(self.render(host_maps if maps is None else maps, pattern, self.step_setup(step)), step)
         positions = None
         if c.crop:  # whole renders, then one window of each (reconstruct/crops.py)
             windows = crop_windows(c.seed, step, self.rank, len(host_maps), c.size, c.crop)
             image, host_maps = take_crops(image, windows, c.crop), take_crops(host_maps, windows, c.crop)
+            maps = None if maps is None else take_crops(maps, windows, c.crop)
             positions = self.staging.to_device(crop_positions(windows, c.size, c.crop))
-        image = self.staging.to_device(image)
-        maps = self.staging.to_device(host_maps)
+        image = self.staging.to_device(image)  # the oracle's image is there already
+        maps = self.staging.to_device(host_maps) if maps is None else maps
         t2 = time.perf_counter()
         staged_render = self.staging.seconds - staged
         logs = {"critic": 0.0}
@@ -301,7 +328,7 @@ class Trainer:
         for i in range(0, len(image), 8):
             with self.autocast():
                 preds.append(self.net(self.net_input(self.staging.to_device(image[i:i + 8]))).float().cpu())
-        self.val_images = image
+        self.val_images = image.cpu()  # the oracle's are on the device
         return map_rmse(torch.cat(preds), self.val_maps)
 
     # ----------------------------------------------------------------- checkpoints
@@ -434,5 +461,6 @@ def timing_split(trainer: Trainer) -> dict[str, float]:
     return {k: v / steps for k, v in trainer.timing.items()}
 
 
-__all__ = ["CONFIG_ALIASES", "CSV_FIELDS", "LR_SCHEDULES", "VALIDATION_FIELDS", "TrainConfig", "load_config", "train",
-           "Trainer", "timing_split", "batch_materials", "batch_seeds", "lr_factor", "process_group_backend"]
+__all__ = ["CONFIG_ALIASES", "CSV_FIELDS", "LR_SCHEDULES", "RENDERERS", "VALIDATION_FIELDS", "TrainConfig",
+           "load_config", "train", "Trainer", "timing_split", "batch_materials", "batch_seeds", "lr_factor",
+           "process_group_backend"]

@@ -139,6 +139,9 @@ def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     (["--config", "badvalue.toml"], "batch"),
     (["--out", "/proc/forbidden/run", "--steps", "1"], "/proc/forbidden/run"),
     (["--steps", "0"], "positive"),
+    (["--workers", "-1"], "argument --workers: expected an integer >= 0"),
+    (["--renderer", "gpu", "--print-config"], "renderer must be one of opencl, oracle"),
+    (["--renderer", "oracle", "--pattern", "point", "--print-config"], "has no oracle"),
 ])
 def test_cli_bad_input_exits_2_with_one_line(tmp_path, args, text):
     (tmp_path / "bad.toml").write_text("nonsense = 3\n")
@@ -155,6 +158,18 @@ def test_cli_print_config_is_loadable(tmp_path):
     assert result.returncode == 0, result.stderr
     (tmp_path / "printed.toml").write_text(result.stdout)
     assert training.load_config(tmp_path / "printed.toml").steps == 7
+
+
+def test_cli_renderer_and_workers_reach_the_config(tmp_path):
+    result = run_cli("--print-config", "--renderer", "oracle", "--workers", "3", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    (tmp_path / "printed.toml").write_text(result.stdout)
+    config = training.load_config(tmp_path / "printed.toml")
+    assert (config.renderer, config.workers) == ("oracle", 3)
+    result = run_cli("--print-config", "--config", str(ROOT / "configs" / "shipped_v2.toml"), "--workers", "0",
+                     cwd=tmp_path)  # that file says data_workers = 1: the flag wins
+    assert result.returncode == 0, result.stderr
+    assert "workers = 0\n" in result.stdout and 'renderer = "opencl"' in result.stdout
 
 
 # --------------------------------------------------------------------- levers (all off by default)
