@@ -29,8 +29,16 @@ second checkout of ``--other``'s commit, is timed the same way: its ratio to ``-
 the machine's noise alone gives. It reports the median step per checkout and the median of the
 per-round ratios, and writes the ``<!-- train-compare -->`` section.
 
+``--part renderers`` times the trainer's two renderers (``renderer = "opencl"`` and ``"oracle"``) at
+the shipped config side by side: one trainer each, then ``--rounds`` rounds in which each runs its
+renderer's forward and backward to the pattern on the step-0 batch (``gpu_check.RendererTimer``,
+the pass a step runs) and then ``--block`` training steps, in alternating order. It reports the
+median pass, the median of the rounds' oracle / OpenCL ratios and the median step of each, and
+writes the ``<!-- train-renderers -->`` section.
+
     python benchmarks/bench_train.py [--steps 6] [--warmup 2] [--threads 2] [--rounds 4] [--block 3]
     python benchmarks/bench_train.py --part levers      # the levers' table alone
+    python benchmarks/bench_train.py --part renderers --rounds 3 --block 1
     git worktree add /tmp/old SHA && git worktree add /tmp/old2 SHA
     python benchmarks/bench_train.py --part compare --other /tmp/old --control /tmp/old2
 """
@@ -331,6 +339,61 @@ def compare_lines(result: dict, args, load_start: str, load_end: str) -> list[st
     return lines
 
 
+def measure_renderers(shipped, rounds: int, block: int, warmup: int) -> dict:
+    """Per renderer: the pass times (forward + backward to the pattern) and the step times of
+    ``--part renderers`` (module docstring), interleaved."""
+    from gpu_check import RendererTimer
+
+    from reconstruct.train_config import RENDERERS
+
+    timers = {}
+    for renderer in RENDERERS:
+        timers[renderer] = RendererTimer(dataclasses.replace(shipped, out=os.path.join(shipped.out, renderer)),
+                                         renderer)
+        for _ in range(warmup):  # the OpenCL builds, the allocator
+            timers[renderer]()
+            timers[renderer].trainer.train_step()
+    passes: dict[str, list[float]] = {r: [] for r in RENDERERS}
+    steps: dict[str, list[float]] = {r: [] for r in RENDERERS}
+    try:
+        for k in range(rounds):
+            for renderer in RENDERERS[k % 2:] + RENDERERS[:k % 2]:
+                passes[renderer].append(timers[renderer]())
+                for _ in range(block):
+                    start = time.perf_counter()
+                    timers[renderer].trainer.train_step()
+                    steps[renderer].append(time.perf_counter() - start)
+            print(f"round {k + 1}: " + ", ".join(f"{r} pass {passes[r][-1]:.3f} s" for r in RENDERERS), flush=True)
+    finally:
+        for timer in timers.values():
+            timer.close()
+    return {"passes": passes, "steps": steps}
+
+
+def renderers_lines(result: dict, args, shipped, load_start: str, load_end: str) -> list[str]:
+    passes, steps = result["passes"], result["steps"]
+    ratios = [o / c for o, c in zip(passes["oracle"], passes["opencl"], strict=True)]
+    lines = ["### The trainer's renderers side by side (`renderer = \"opencl\"` | `\"oracle\"`)", "",
+             f"Command: `python benchmarks/bench_train.py --part renderers --rounds {args.rounds} --block {args.block} "
+             f"--warmup {args.warmup} --threads {args.threads}` (config `{os.path.relpath(args.config, ROOT)}`: "
+             f"batch {shipped.batch} at {shipped.size}^2, pattern {shipped.pattern_size}^2, on the CPU; torch "
+             f"threads {args.threads}, PoCL on every core). One trainer per renderer; in each of {args.rounds} "
+             f"rounds, in alternating order, each runs its renderer's forward and backward to the pattern on "
+             f"the step-0 batch (the pass a step runs: pattern from its logits, render, backward to the logits) "
+             f"and then {args.block} training step(s), after {args.warmup} untimed of each. Medians and ranges; "
+             "the ratio is the median of the rounds' ratios. A step's renderer share is the median pass over "
+             f"the median step. Load average at the start {load_start}, at the end {load_end}.", "",
+             "| renderer | pass: s (median) | range | oracle / OpenCL | step: s (median) | range | pass / step |",
+             "|---|---|---|---|---|---|---|"]
+    for renderer, name in (("opencl", "OpenCL op (PoCL)"), ("oracle", "torch oracle (`render_torch`)")):
+        p, t = statistics.median(passes[renderer]), statistics.median(steps[renderer])
+        ratio = (f"{statistics.median(ratios):.1f}x ({min(ratios):.1f} to {max(ratios):.1f})"
+                 if renderer == "oracle" else "1")
+        lines.append(f"| {name} | {p:.3f} | {min(passes[renderer]):.3f} to {max(passes[renderer]):.3f} | {ratio} | "
+                     f"{t:.3f} | {min(steps[renderer]):.3f} to {max(steps[renderer]):.3f} | {100 * p / t:.0f} % |")
+    return lines
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--config", type=Path, default=ROOT / "configs" / "shipped.toml")
@@ -339,7 +402,7 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=2, help="torch threads (PoCL uses every core)")
     p.add_argument("--rounds", type=int, default=4, help="interleaved rounds of the levers' comparison")
     p.add_argument("--block", type=int, default=3, help="consecutive steps per trainer and round")
-    p.add_argument("--part", choices=("all", "levers", "settings", "compare"), default="all")
+    p.add_argument("--part", choices=("all", "levers", "settings", "compare", "renderers"), default="all")
     p.add_argument("--other", type=Path, help="--part compare: the checkout to compare with (before)")
     p.add_argument("--this", type=Path, default=ROOT, help="--part compare: the checkout after (default: this one)")
     p.add_argument("--control", type=Path, help="--part compare: a second checkout of --other's commit (noise)")
@@ -367,6 +430,17 @@ def main() -> None:
             write_section(ROOT / "BENCHMARKS.md", "train-compare", text)
         return
     torch.set_num_threads(args.threads)
+    if args.part == "renderers":
+        load_start = " ".join(f"{x:.2f}" for x in os.getloadavg())
+        with tempfile.TemporaryDirectory() as tmp:
+            shipped = load_config(args.config, {"out": tmp, "threads": args.threads})
+            result = measure_renderers(shipped, args.rounds, args.block, args.warmup)
+        text = "\n".join(renderers_lines(result, args, shipped, load_start,
+                                         " ".join(f"{x:.2f}" for x in os.getloadavg())))
+        print(text)
+        if not args.print_only:
+            write_section(ROOT / "BENCHMARKS.md", "train-renderers", text)
+        return
     rows, lever_rows, omp_rows = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         shipped = load_config(args.config, {"out": tmp})
