@@ -111,6 +111,7 @@ def main() -> None:
         r["seconds"] = seconds_per_step(run)
         recipes.setdefault(name, {})[seed] = r
         print(f"{run.name}: average {r['average']:.4f} after {r['steps']} steps", flush=True)
+    runs_all = runs
     runs = [d for d in runs if recipe_and_seed(d)[1] == 0] or runs
 
     # Fresh networks under the baseline run's pattern (or a grey screen without one).
@@ -130,7 +131,9 @@ def main() -> None:
 
     s = STRIDES[1]
     lines = ["## Levers of issue 15 at quick-run scale (`benchmarks/bench_levers.py`)", "",
-             f"Command: `python benchmarks/bench_levers.py --count {args.count}` after training each "
+             f"Command: `python benchmarks/bench_levers.py --count {args.count}"
+             f"{'' if args.runs == ROOT / 'runs' / 'recipe_quick' else ' --runs ' + str(args.runs)}` "
+             f"(runs: {', '.join(d.name for d in runs_all)}) after training each "
              f"`configs/experiments/recipe_<name>.toml` over seeds with `scripts/train_recipes.sh` (one run at a "
              f"time, one core): {base_config.size} x {base_config.size}, batch {base_config.batch}, "
              f"{base_config.steps} steps, equal steps for every recipe (s / step: the network's share of a step "
@@ -165,7 +168,9 @@ def main() -> None:
         step_time = f"{sum(times) / len(times):.3f}" if times else "-"
         mean_of = {key: sum(r[key] for r in rs) / len(rs) for key in (*MAPS, "rerender")}
         checker = [sum(r["checker"][k] for r in rs) / len(rs) for k in range(2)]
-        lines.append(f"| {name} | {' '.join(str(k) for k in sorted(by_seed))} | {step_time} | "
+        steps = sorted({r["steps"] for r in rs})
+        lines.append(f"| {name} | {' '.join(str(k) for k in sorted(by_seed))} ({'/'.join(map(str, steps))} steps) | "
+                     f"{step_time} | "
                      + " | ".join(f"{mean_of[m]:.4f}" for m in MAPS)
                      + f" | {avg:.4f} +- {avg_se:.4f} | {paired} | {split} | {100 * mean_of['rerender']:.1f} % | "
                      f"{checker[0]:.4f} | {checker[1]:.4f} |")

@@ -229,6 +229,16 @@ def _one_torch_thread() -> Iterator[None]:
         torch.set_num_threads(threads)
 
 
+
+def _fit_inputs(svbrdf: torch.Tensor, photo: torch.Tensor, mask: torch.Tensor | None,
+                pattern: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Detached float32 copies of the start maps, the photo (non-finite pixels zeroed) and the
+    pattern, and the data mask: ``mask`` (all pixels if ``None``) less the non-finite pixels."""
+    photo = photo.detach().float()
+    mask = torch.ones_like(photo[:, :1], dtype=torch.bool) if mask is None else mask.bool()
+    mask = mask & torch.isfinite(photo).all(dim=1, keepdim=True)
+    return svbrdf.detach().float().contiguous(), torch.nan_to_num(photo), mask, pattern.detach().float()
+
 def refine(svbrdf: torch.Tensor, photo: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup,
            options: RefineOptions | None = None, mask: torch.Tensor | None = None,
            progress: ProgressFunction | None = None) -> RefineResult:
@@ -270,12 +280,7 @@ def _refine(svbrdf: torch.Tensor, photo: torch.Tensor, pattern: torch.Tensor, se
         raise ValueError(f"refine: expected svbrdf [B, 10, H, W] and photo [B, 3, H, W] of the same size, got "
                          f"{list(svbrdf.shape)} and {list(photo.shape)}")
     start_time = time.perf_counter()
-    net = svbrdf.detach().float().contiguous()
-    photo = photo.detach().float()
-    mask = torch.ones_like(photo[:, :1], dtype=torch.bool) if mask is None else mask.bool()
-    mask = mask & torch.isfinite(photo).all(dim=1, keepdim=True)
-    photo = torch.nan_to_num(photo)
-    pattern = pattern.detach().float()
+    net, photo, mask, pattern = _fit_inputs(svbrdf, photo, mask, pattern)
     opts = options.render_options
     b = net.shape[0]
     blends = [blend]
@@ -462,12 +467,7 @@ def _refine_tiled(svbrdf: torch.Tensor, photo: torch.Tensor, pattern: torch.Tens
                          f"{list(svbrdf.shape)} and {list(photo.shape)}")
     start_time = time.perf_counter()
     size = svbrdf.shape[-1]
-    net = svbrdf.detach().float().contiguous()
-    photo = photo.detach().float()
-    mask = torch.ones_like(photo[:, :1], dtype=torch.bool) if mask is None else mask.bool()
-    mask = mask & torch.isfinite(photo).all(dim=1, keepdim=True)
-    photo = torch.nan_to_num(photo)
-    pattern = pattern.detach().float()
+    net, photo, mask, pattern = _fit_inputs(svbrdf, photo, mask, pattern)
     opts = options.render_options
     b = net.shape[0]
     with torch.no_grad():

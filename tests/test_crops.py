@@ -7,23 +7,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import tiny_training
 import torch
 import torch.nn.functional as F
+from tiny_training import TINY_NET
 
 from reconstruct import load_model, training
 from reconstruct.crops import crop_positions, crop_windows, take_crops
 from reconstruct.network import SVBRDFNet, local_mean
 from svbrdf_base.errors import InputError
 
-TINY_NET = {"width": 4, "enc_blocks": [1], "middle_blocks": 1, "dec_blocks": [1]}
-
 
 def tiny_config(out: Path, steps: int, **kw) -> training.TrainConfig:
-    values = {"out": str(out), "steps": steps, "size": 32, "crop": 16, "batch": 2, "pattern_size": 8,
-              "val_count": 2, "val_every": 2, "checkpoint_every": 2, "log_every": 1, "image_every": 2,
-              "network": TINY_NET, "critic": False}
-    values.update(kw)
-    return training.load_config(None, values)
+    return tiny_training.tiny_config(out, steps, **{"size": 32, "crop": 16, "critic": False, **kw})
 
 
 def test_windows_are_a_function_of_seed_step_and_rank_and_reach_every_placement():

@@ -11,19 +11,11 @@ from pathlib import Path
 import pytest
 import torch
 from test_ltc_render import BACKWARD_TOL, FORWARD_TOL, rel_err
+from tiny_training import tiny_config
 
 from reconstruct import training
 from reconstruct.staging import Staging
 from svbrdf_base.errors import InputError
-
-TINY_NET = {"width": 4, "enc_blocks": [1], "middle_blocks": 1, "dec_blocks": [1]}
-
-
-def tiny_config(out: Path, steps: int, **kw) -> training.TrainConfig:
-    values = {"out": str(out), "steps": steps, "size": 16, "batch": 2, "pattern_size": 8, "val_count": 2,
-              "val_every": 2, "checkpoint_every": 2, "log_every": 1, "image_every": 2, "network": TINY_NET}
-    values.update(kw)
-    return training.load_config(None, values)
 
 
 def _spy(trainer: training.Trainer) -> tuple[list, list]:

@@ -10,19 +10,12 @@ from pathlib import Path
 
 import pytest
 import torch
+from tiny_training import TINY_NET, tiny_config
 
 from reconstruct import load_model, training
 from svbrdf_base.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY_NET = {"width": 4, "enc_blocks": [1], "middle_blocks": 1, "dec_blocks": [1]}
-
-
-def tiny_config(out: Path, steps: int, **kw) -> training.TrainConfig:
-    values = {"out": str(out), "steps": steps, "size": 16, "batch": 2, "pattern_size": 8, "val_count": 2,
-              "val_every": 2, "checkpoint_every": 2, "log_every": 1, "image_every": 2, "network": TINY_NET}
-    values.update(kw)
-    return training.load_config(None, values)
 
 
 def read_log(out: Path) -> list[list[str]]:
