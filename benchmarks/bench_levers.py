@@ -139,16 +139,19 @@ def main() -> None:
              f"{base_config.steps} steps, equal steps for every recipe (s / step: the network's share of a step "
              "from each run's log, mean over seeds, measured under whatever else the machine ran). Scored on "
              f"{args.count} held-out procedural materials ({int(metal.sum())} with a metal layer) with exact-rendered "
-             "inputs under each run's own learned pattern. Figures are means over the seeds; vs baseline: the "
-             "difference of the average to the baseline's, paired by seed and material (negative is better), "
-             "+- the standard error over seeds / over materials; re-render error: relative RMSE of the "
+             "inputs under each run's own learned pattern. Figures are means over the seeds; vs baseline (negative "
+             "is better), paired by seed: of the average (the set's RMSE per map, which large errors dominate) "
+             "and of the per-material mean of each material's average (every material counts alike; paired by "
+             "seed and material, +- the standard error over seeds / over materials); metal layer / dielectric: "
+             "that per-material mean on each part; re-render error: relative RMSE of the "
              "prediction rendered online under the run's pattern against the exact input (it includes the "
              "online renderer's own error of a few per cent).",
              "",
              "| recipe | seeds | s / step | normal | diffuse | roughness | specular | average (+- s.e. seeds) "
-             f"| vs baseline (+- s.e. seeds / materials) | metal layer / dielectric | re-render error "
+             "| vs baseline, average (+- s.e. seeds) | vs baseline, per-material mean (+- s.e. seeds / materials) "
+             f"| metal layer / dielectric | re-render error "
              f"| stride-2 share | stride-{s} share |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     baseline = recipes.get("baseline", {})
     for name, by_seed in recipes.items():
         rs = list(by_seed.values())
@@ -160,8 +163,10 @@ def main() -> None:
             per_material = torch.stack(diffs).mean(0)
             paired = (f"{seed_mean:+.4f} +- {seed_se:.4f} / "
                       f"{float(per_material.std(unbiased=True)) / math.sqrt(len(per_material)):.4f}")
+            pooled_mean, pooled_se = mean_se([by_seed[k]["average"] - baseline[k]["average"] for k in common])
+            pooled = f"{pooled_mean:+.4f} +- {pooled_se:.4f}"
         else:
-            paired = "-"
+            paired = pooled = "-"
         per_material = torch.stack([r["per_material"] for r in rs]).mean(0)
         split = f"{float(per_material[metal].mean()):.4f} / {float(per_material[~metal].mean()):.4f}"
         times = [r["seconds"] for r in rs if r["seconds"] is not None]
@@ -172,8 +177,8 @@ def main() -> None:
         lines.append(f"| {name} | {' '.join(str(k) for k in sorted(by_seed))} ({'/'.join(map(str, steps))} steps) | "
                      f"{step_time} | "
                      + " | ".join(f"{mean_of[m]:.4f}" for m in MAPS)
-                     + f" | {avg:.4f} +- {avg_se:.4f} | {paired} | {split} | {100 * mean_of['rerender']:.1f} % | "
-                     f"{checker[0]:.4f} | {checker[1]:.4f} |")
+                     + f" | {avg:.4f} +- {avg_se:.4f} | {pooled} | {paired} | {split} | "
+                     f"{100 * mean_of['rerender']:.1f} % | {checker[0]:.4f} | {checker[1]:.4f} |")
     lines += ["", f"Checkerboard, as the share of the encoded maps' non-constant power at the frequencies of a "
               f"period-2 and a period-{s} pattern (white noise: {3 / (base_config.size ** 2 - 1):.4f} and "
               f"{(s * s - 1) / (base_config.size ** 2 - 1):.4f}); the true maps: {truth_checker[0]:.4f} and "
