@@ -100,19 +100,14 @@ class TrainConfig:
                      "perturb_intensity"):
             if not getattr(self, name) >= 0:
                 raise InputError(f"config: {name} must be >= 0, got {getattr(self, name)!r}")
-        if self.pattern_parametrization not in patterns.PATTERN_PARAMETRIZATIONS:
-            raise InputError(f"config: pattern_parametrization must be one of "
-                             f"{', '.join(patterns.PATTERN_PARAMETRIZATIONS)}, got {self.pattern_parametrization!r}")
+        _check_choice("pattern_parametrization", self.pattern_parametrization, patterns.PATTERN_PARAMETRIZATIONS)
         if not 0 <= self.pattern_grid <= self.pattern_size:
             raise InputError(f"config: pattern_grid must be an integer in [0, pattern_size], got {self.pattern_grid!r}")
-        if self.families not in procedural.FAMILY_MIXES:
-            raise InputError(f"config: families must be one of {', '.join(sorted(procedural.FAMILY_MIXES))}, "
-                             f"got {self.families!r}")
+        _check_choice("families", self.families, sorted(procedural.FAMILY_MIXES))
         if self.workers < 0:
             raise InputError(f"config: workers must be an integer >= 0, got {self.workers!r}")
         check_device_name(self.device)
-        if self.renderer not in RENDERERS:
-            raise InputError(f"config: renderer must be one of {', '.join(RENDERERS)}, got {self.renderer!r}")
+        _check_choice("renderer", self.renderer, RENDERERS)
         if self.renderer == "oracle" and self.pattern == "point":
             raise InputError('config: renderer = "oracle" renders a screen pattern; the point light (pattern = '
                              '"point") has no oracle: use renderer = "opencl"')
@@ -123,17 +118,10 @@ class TrainConfig:
         if self.render_loss_weight and self.pattern == "point":
             raise InputError("config: render_loss_weight needs a screen pattern; the point light is rendered "
                              "by a renderer without map gradients")
-        if self.loss_balance not in losses.LOSS_BALANCES:
-            raise InputError(f"config: loss_balance must be one of {', '.join(losses.LOSS_BALANCES)}, "
-                             f"got {self.loss_balance!r}")
-        if self.map_loss not in losses.MAP_LOSSES:
-            raise InputError(f"config: map_loss must be one of {', '.join(losses.MAP_LOSSES)}, "
-                             f"got {self.map_loss!r}")
-        if self.normal_loss not in losses.NORMAL_LOSSES:
-            raise InputError(f"config: normal_loss must be one of {', '.join(losses.NORMAL_LOSSES)}, "
-                             f"got {self.normal_loss!r}")
-        if self.lr_schedule not in LR_SCHEDULES:
-            raise InputError(f"config: lr_schedule must be one of {', '.join(LR_SCHEDULES)}, got {self.lr_schedule!r}")
+        _check_choice("loss_balance", self.loss_balance, losses.LOSS_BALANCES)
+        _check_choice("map_loss", self.map_loss, losses.MAP_LOSSES)
+        _check_choice("normal_loss", self.normal_loss, losses.NORMAL_LOSSES)
+        _check_choice("lr_schedule", self.lr_schedule, LR_SCHEDULES)
         if not 0 <= self.lr_decay_from < self.steps:
             raise InputError(f"config: lr_decay_from must be an integer in [0, steps), got {self.lr_decay_from!r}")
         if self.pattern not in ("learned", *patterns.FIXED_PATTERNS) and not self.pattern.startswith("picked:"):
@@ -177,6 +165,12 @@ class TrainConfig:
             lines.append(f"\n[{name}]")
             lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
         return "\n".join(lines) + "\n"
+
+
+def _check_choice(key: str, value: str, choices) -> None:
+    """InputError unless ``value`` is one of ``choices`` (listed in the message in their order)."""
+    if value not in choices:
+        raise InputError(f"config: {key} must be one of {', '.join(choices)}, got {value!r}")
 
 
 def _check_type(key: str, value: object, default: object) -> None:
