@@ -34,14 +34,14 @@ import sys
 from pathlib import Path
 
 import torch
-from bench_model import exact_inputs, material_group, per_material_average
+from bench_model import MEAN_MAPS_MATERIALS, exact_inputs, material_group, per_material_average
 from benchmarks_md import write_section
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from ltcrender import render  # noqa: E402
-from reconstruct import load_model, procedural  # noqa: E402
+from reconstruct import baselines, load_model, procedural  # noqa: E402
 from reconstruct.encoding import encode_svbrdf  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
 from reconstruct.metrics import map_rmse, stride_energy  # noqa: E402
@@ -179,6 +179,13 @@ def main() -> None:
                      + " | ".join(f"{mean_of[m]:.4f}" for m in MAPS)
                      + f" | {avg:.4f} +- {avg_se:.4f} | {pooled} | {paired} | {split} | "
                      f"{100 * mean_of['rerender']:.1f} % | {checker[0]:.4f} | {checker[1]:.4f} |")
+    train = procedural.generate_batch([procedural.train_seed(i) for i in range(MEAN_MAPS_MATERIALS)], base_config.size)
+    mean_pred = baselines.predict_mean_maps(baselines.mean_maps(train), maps)
+    mean_rmse, mean_per_material = map_rmse(mean_pred, maps), per_material_average(mean_pred, maps)
+    lines.append(f"| *mean maps, no image ({MEAN_MAPS_MATERIALS} training materials)* | | | "
+                 + " | ".join(f"{mean_rmse[m]:.4f}" for m in MAPS) + f" | {mean_rmse['average']:.4f} | | | "
+                 f"{float(mean_per_material[metal].mean()):.4f} / "
+                 f"{float(mean_per_material[~metal].mean()):.4f} | | | |")
     lines += ["", f"Checkerboard, as the share of the encoded maps' non-constant power at the frequencies of a "
               f"period-2 and a period-{s} pattern (white noise: {3 / (base_config.size ** 2 - 1):.4f} and "
               f"{(s * s - 1) / (base_config.size ** 2 - 1):.4f}); the true maps: {truth_checker[0]:.4f} and "
