@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import sys
 
-from cli.common import Parser, Progress, non_negative_int, positive_int, run
+from cli.common import Parser, Progress, non_negative_int, positive_float, positive_int, run
 
 EXAMPLE = """example:
   svbrdf-train --config configs/shipped.toml --out runs/shipped
@@ -36,6 +36,9 @@ def build_parser() -> Parser:
     p.add_argument("--workers", type=non_negative_int, help="data worker processes making the next batches "
                    "(0: in the training process; the batches are the same for any number)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt if present")
+    p.add_argument("--time-limit", type=positive_float, metavar="MINUTES", help="stop after this many minutes "
+                   "of this call, on a validated and checkpointed step (for comparisons at equal wall clock; "
+                   "--resume continues)")
     return p
 
 
@@ -65,11 +68,14 @@ def main(argv: list[str] | None = None) -> int:
                                  f"roughness {v['roughness']:.4f} specular {v['specular']:.4f} "
                                  f"average {v['average']:.4f}\n")
 
-        trainer = training.train(config, resume=args.resume, progress=progress)
+        limit = None if args.time_limit is None else 60.0 * args.time_limit
+        trainer = training.train(config, resume=args.resume, progress=progress, time_limit=limit)
         if trainer.rank == 0:
             split = training.timing_split(trainer)
             print(f"trained {trainer.step} steps; seconds per step: "
                   + ", ".join(f"{k} {v:.3f}" for k, v in split.items()))
+            if trainer.step < config.steps:
+                print(f"stopped at the time limit, step {trainer.step} of {config.steps}; --resume continues")
             print(f"wrote {config.out}/model.pt, checkpoint.pt, pattern.png, log.csv, validation.csv")
         return 0
 

@@ -399,8 +399,16 @@ def process_group_backend(device: torch.device) -> str:
 
 
 def train(config: TrainConfig, resume: bool = False,
-          progress: Callable[[int, int, dict], None] | None = None) -> Trainer:
-    """Run (or resume) a training run; returns the trainer at the end."""
+          progress: Callable[[int, int, dict], None] | None = None,
+          time_limit: float | None = None) -> Trainer:
+    """Run (or resume) a training run; returns the trainer at the end.
+
+    ``time_limit`` (seconds of this call, None: no limit) stops the run early, after the step that
+    passes it: that step is validated and checkpointed, so that runs compared at equal wall clock
+    each end on a scored, resumable step. The run is not finished (``trainer.step < config.steps``).
+    """
+    if time_limit is not None and time_limit <= 0:
+        raise InputError(f"time limit must be positive, got {time_limit!r}")
     if config.threads:
         torch.set_num_threads(config.threads)
     if "WORLD_SIZE" in os.environ and int(os.environ["WORLD_SIZE"]) > 1 and not dist.is_initialized():
@@ -419,7 +427,7 @@ def train(config: TrainConfig, resume: bool = False,
     # run's config.toml and logs as they were
     log = RunLog(out, config.to_toml(), trainer.step, resume) if trainer.rank == 0 else None
     try:
-        _loop(trainer, config, log, progress)
+        _loop(trainer, config, log, progress, time_limit)
     finally:
         trainer.close()
         if log is not None:
@@ -428,18 +436,20 @@ def train(config: TrainConfig, resume: bool = False,
 
 
 def _loop(trainer: Trainer, config: TrainConfig, log: RunLog | None,
-          progress: Callable[[int, int, dict], None] | None) -> None:
+          progress: Callable[[int, int, dict], None] | None, time_limit: float | None = None) -> None:
     last_save = time.perf_counter()
     start = time.perf_counter()
     while trainer.step < config.steps:
         row = trainer.train_step()
         row["seconds"] = time.perf_counter() - start
         step = trainer.step
+        # every rank stops on the same step: rank 0's clock decides
+        out_of_time = _agreed(time_limit is not None and row["seconds"] >= time_limit)
         if log is not None:
             log.step(row)
             if step % config.log_every == 0:
                 log.scalars(step, row, trainer.opt_net.param_groups[0]["lr"], timing_split(trainer))
-            if step % config.val_every == 0 or step == config.steps:
+            if step % config.val_every == 0 or step == config.steps or out_of_time:
                 val = trainer.validate()
                 log.validation(step, val)
                 row["validation"] = val
@@ -449,9 +459,20 @@ def _loop(trainer: Trainer, config: TrainConfig, log: RunLog | None,
         if progress:
             progress(step, config.steps, row)
         due = step % config.checkpoint_every == 0 or time.perf_counter() - last_save > 60 * config.checkpoint_minutes
-        if due or step == config.steps:
+        if due or step == config.steps or out_of_time:
             trainer.save_checkpoint()
             last_save = time.perf_counter()
+        if out_of_time:
+            return
+
+
+def _agreed(flag: bool) -> bool:
+    """``flag`` as rank 0 has it (itself outside a process group)."""
+    if not (dist.is_available() and dist.is_initialized()):
+        return flag
+    value = torch.tensor([1.0 if flag else 0.0])
+    dist.broadcast(value, src=0)
+    return bool(value.item())
 
 
 def timing_split(trainer: Trainer) -> dict[str, float]:

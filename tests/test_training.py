@@ -71,6 +71,22 @@ def test_resume_repeats_the_uninterrupted_run(tmp_path):
     assert torch.equal(a.current_pattern(), b.current_pattern())
 
 
+def test_a_time_limit_stops_on_a_scored_checkpoint_and_resume_finishes_the_same_run(tmp_path):
+    straight, limited = tmp_path / "straight", tmp_path / "limited"
+    a = training.train(tiny_config(straight, 4, val_every=10, checkpoint_every=10))
+    # a limit every step passes: the run stops after step 1, validated and checkpointed there
+    stopped = training.train(tiny_config(limited, 4, val_every=10, checkpoint_every=10), time_limit=1e-9)
+    assert stopped.step == 1
+    assert [int(r[0]) for r in read_csv(limited / "validation.csv")[1:]] == [1]
+    assert torch.load(limited / "checkpoint.pt", weights_only=False)["step"] == 1
+    b = training.train(tiny_config(limited, 4, val_every=10, checkpoint_every=10), resume=True)
+    assert b.step == 4
+    for key, value in a.net.state_dict().items():
+        assert torch.equal(value, b.net.state_dict()[key]), key
+    with pytest.raises(InputError, match="time limit"):
+        training.train(tiny_config(tmp_path / "zero", 4), time_limit=0)
+
+
 def test_fixed_patterns_train_without_a_pattern_parameter(tmp_path):
     trainer = training.train(tiny_config(tmp_path, 1, pattern="step", critic=False))
     assert trainer.pattern_module is None
@@ -133,6 +149,7 @@ def run_cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     (["--out", "/proc/forbidden/run", "--steps", "1"], "/proc/forbidden/run"),
     (["--steps", "0"], "positive"),
     (["--workers", "-1"], "argument --workers: expected an integer >= 0"),
+    (["--time-limit", "0", "--print-config"], "argument --time-limit: expected a positive number"),
     (["--renderer", "gpu", "--print-config"], "renderer must be one of opencl, oracle"),
     (["--renderer", "oracle", "--pattern", "point", "--print-config"], "has no oracle"),
 ])
