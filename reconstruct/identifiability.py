@@ -45,6 +45,7 @@ from ltcrender.tables import LTCTable
 from ltcrender.torch_ltc import render_torch
 
 from .encoding import DIFFUSE, MAP_SLICES, NORMAL, ROUGHNESS, SPECULAR, linear_to_srgb, srgb_to_linear
+from .patterns import ramp_pattern  # the study's third screen; re-exported for its callers
 
 MAPS = ("normal", "diffuse", "roughness", "specular")
 PARAMETER_SLICES = {"normal": slice(0, 2), "diffuse": slice(2, 5), "roughness": slice(5, 6), "specular": slice(6, 9)}
@@ -462,18 +463,6 @@ def map_subsets() -> list[tuple[str, ...]]:
 
 def parameter_count(subset: Sequence[str]) -> int:
     return sum(PARAMETER_SLICES[m].stop - PARAMETER_SLICES[m].start for m in subset)
-
-
-def ramp_pattern(size: int) -> torch.Tensor:
-    """``[3, size, size]`` gradient illumination: red rises along the screen's x (columns), green along
-    its y (from the ``-y`` edge, the last row, to the ``+y`` edge), blue constant at 1/2; both ramps from
-    0.05 so every channel lights every pixel. A glossy pixel's red/blue and green/blue ratios say where
-    on the screen its reflection lands."""
-    t = (torch.arange(size, dtype=torch.float32) + 0.5) / size
-    ramp = 0.05 + 0.95 * t
-    red = ramp[None, :].expand(size, size)
-    green = ramp.flip(0)[:, None].expand(size, size)
-    return torch.stack([red, green, torch.full((size, size), 0.5)]).contiguous()
 
 
 __all__ = ["Oracle", "MapParameters", "FitResult", "fit_maps", "search_start", "candidate_values",

@@ -62,6 +62,38 @@ def pattern_from_logits(logits: torch.Tensor, parametrization: str = "sigmoid") 
     return torch.sigmoid(logits)
 
 
+def ramp_pattern(size: int) -> torch.Tensor:
+    """``[3, size, size]`` gradient illumination: red rises along the screen's x (columns), green along
+    its y (from the ``-y`` edge, the last row, to the ``+y`` edge), blue constant at 1/2; both ramps from
+    0.05 so every channel lights every pixel. A glossy pixel's red/blue and green/blue ratios say where
+    on the screen its reflection lands (the identifiability study's third screen, and a learned
+    pattern's possible start: ``PATTERN_STARTS``)."""
+    t = (torch.arange(size, dtype=torch.float32) + 0.5) / size
+    ramp = 0.05 + 0.95 * t
+    red = ramp[None, :].expand(size, size)
+    green = ramp.flip(0)[:, None].expand(size, size)
+    return torch.stack([red, green, torch.full((size, size), 0.5)]).contiguous()
+
+
+PATTERN_STARTS = ("grey", "ramp")  # a learned pattern's first value: uniform 0.5, or ramp_pattern
+
+
+def start_logits(start: str, cells: int, parametrization: str = "sigmoid") -> torch.Tensor:
+    """``[3, cells, cells]`` logits whose pattern (``pattern_from_logits``, upsampled from the cell
+    centres) starts a learned pattern: zeros for ``"grey"``; for ``"ramp"`` the logits of
+    ``ramp_pattern(cells)``, so that the pattern is the ramp at the cell centres. Under ``"centred"``
+    each channel's mean logit is removed, as that parametrization does: the ramps keep their shape and
+    direction, their mean logit moves to 0 (red and green then centre on 0.5)."""
+    if start == "grey":
+        return torch.zeros(3, cells, cells)
+    if start != "ramp":
+        raise ValueError(f"start: expected one of {', '.join(PATTERN_STARTS)}, got {start!r}")
+    logits = logits_from_pattern(ramp_pattern(cells))
+    if parametrization == "centred":
+        logits = logits - logits.mean(dim=(1, 2), keepdim=True)
+    return logits
+
+
 def fixed_pattern(name: str, size: int) -> torch.Tensor:
     """``[3, size, size]`` float32 in [0, 1] for one of :data:`FIXED_PATTERNS` (``point`` gives
     the all-black screen: its light is the point source)."""

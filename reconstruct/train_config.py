@@ -51,6 +51,7 @@ class TrainConfig:
     pattern_lr: float = 0.02  # pattern logits (Adam)
     pattern_parametrization: str = "sigmoid"  # or "centred": each channel's gain fixed (patterns.py)
     pattern_grid: int = 0  # 0: one logit per texel; N: N x N logits upsampled bilinearly (patterns.py)
+    pattern_start: str = "grey"  # a learned pattern's first value: "grey" (0.5) or "ramp" (patterns.ramp_pattern)
     critic_lr: float = 1e-4
     lr_schedule: str = "constant"  # or "cosine": every learning rate decays to 0 at `steps` ...
     lr_decay_from: int = 0  # ... along a half cosine starting at this step
@@ -101,6 +102,7 @@ class TrainConfig:
             if not getattr(self, name) >= 0:
                 raise InputError(f"config: {name} must be >= 0, got {getattr(self, name)!r}")
         _check_choice("pattern_parametrization", self.pattern_parametrization, patterns.PATTERN_PARAMETRIZATIONS)
+        _check_choice("pattern_start", self.pattern_start, patterns.PATTERN_STARTS)
         if not 0 <= self.pattern_grid <= self.pattern_size:
             raise InputError(f"config: pattern_grid must be an integer in [0, pattern_size], got {self.pattern_grid!r}")
         _check_choice("families", self.families, sorted(procedural.FAMILY_MIXES))

@@ -99,15 +99,16 @@ def lr_factor(config: TrainConfig, step: int) -> float:
 
 class PatternParameter(torch.nn.Module):
     """The learnable ``[3, size, size]`` pattern, ``sigmoid(logits)`` or its centred form
-    (``patterns``), uniform grey 0.5 at the start; with ``grid`` > 0 the logits are a
-    ``grid x grid`` array upsampled bilinearly to ``size`` (``patterns.upsample_logits``)."""
+    (``patterns``), at the start uniform grey 0.5 or the RGB ramp (``patterns.start_logits``);
+    with ``grid`` > 0 the logits are a ``grid x grid`` array upsampled bilinearly to ``size``
+    (``patterns.upsample_logits``)."""
 
-    def __init__(self, size: int, parametrization: str = "sigmoid", grid: int = 0) -> None:
+    def __init__(self, size: int, parametrization: str = "sigmoid", grid: int = 0, start: str = "grey") -> None:
         super().__init__()
         self.size = size
         self.parametrization = parametrization
         cells = grid or size
-        self.logits = torch.nn.Parameter(torch.zeros(3, cells, cells))
+        self.logits = torch.nn.Parameter(patterns.start_logits(start, cells, parametrization))
 
     def forward(self) -> torch.Tensor:
         logits = patterns.upsample_logits(self.logits, self.size)
@@ -145,7 +146,8 @@ class Trainer:
         self.critic = PatchCritic().to(self.device) if config.critic and config.adversarial_weight > 0 else None
         self.learned = config.pattern == "learned"
         self.pattern_module = (PatternParameter(config.pattern_size, config.pattern_parametrization,
-                                                config.pattern_grid).to(self.device) if self.learned else None)
+                                                config.pattern_grid, config.pattern_start).to(self.device)
+                               if self.learned else None)
         if config.pattern.startswith("picked:"):
             self.fixed = patterns.read_pattern(config.pattern.split(":", 1)[1], config.pattern_size)
         elif not self.learned:

@@ -103,3 +103,30 @@ def test_coarse_logit_grid_upsamples_bilinearly_and_pools_the_gradient():
     assert torch.allclose(module.logits.grad, torch.full((3, grid, grid), (size // grid) ** 2 * 0.25))
     with pytest.raises(training.InputError, match="pattern_grid"):
         training.load_config(None, {"pattern_size": 32, "pattern_grid": 33})
+
+
+@pytest.mark.parametrize("grid", [0, 8])
+def test_a_ramp_start_is_the_ramp_at_the_cell_centres(grid):
+    size = 32
+    module = training.PatternParameter(size, "sigmoid", grid, "ramp")
+    pattern, cells = module().detach(), grid or size
+    ramp = patterns.ramp_pattern(cells)
+    # the logits are the ramp's at the cell centres; on one logit per texel so is the pattern
+    assert torch.allclose(torch.sigmoid(module.logits.detach()), ramp, atol=1e-6)
+    if not grid:
+        assert torch.allclose(pattern, ramp, atol=1e-6)
+    # red rises along x, green along y (towards row 0), blue constant (a grid's edges clamp: >=)
+    assert (pattern[0, :, 1:] >= pattern[0, :, :-1] - 1e-6).all() and (pattern[1, :-1] >= pattern[1, 1:] - 1e-6).all()
+    assert pattern[0, 0, -1] - pattern[0, 0, 0] > 0.75 and pattern[1, 0, 0] - pattern[1, -1, 0] > 0.75
+    assert torch.allclose(pattern[2], torch.full_like(pattern[2], 0.5), atol=1e-5)
+    # centred: each channel's mean logit removed, the ramps' order kept
+    centred = training.PatternParameter(size, "centred", grid, "ramp")().detach()
+    assert (centred[0, :, 1:] >= centred[0, :, :-1]).all() and not torch.allclose(centred[0], pattern[0].mean())
+    assert abs(float(torch.logit(centred[0].double()).mean())) < 1e-4 if not grid else True
+    # the trainer takes it from the config, and an unknown start is refused
+    trainer = training.Trainer(training.load_config(None, {
+        "size": 16, "batch": 2, "pattern_size": size, "pattern_grid": grid, "pattern_start": "ramp",
+        "val_count": 2, "network": TINY_NET}))
+    assert torch.allclose(trainer.current_pattern(), module().detach(), atol=1e-6)
+    with pytest.raises(training.InputError, match="pattern_start must be one of grey, ramp"):
+        training.load_config(None, {"pattern_start": "rainbow"})
