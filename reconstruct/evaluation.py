@@ -92,10 +92,14 @@ def resample_maps(maps: torch.Tensor, size: int) -> torch.Tensor:
     maps = maps[:, top:top + side, left:left + side]
     if side == size:
         return maps.contiguous().float()
-    hwc = np.ascontiguousarray(maps.permute(1, 2, 0).numpy(), dtype=np.float32)
     interpolation = cv2.INTER_AREA if size < side else cv2.INTER_LINEAR
-    out = torch.from_numpy(np.ascontiguousarray(cv2.resize(hwc, (size, size), interpolation=interpolation)))
-    out = out.permute(2, 0, 1).contiguous()
+    # one map at a time: OpenCV's area filter takes at most 4 channels at non-integer factors
+    parts = []
+    for part in MAP_SLICES.values():
+        hwc = np.ascontiguousarray(maps[part].permute(1, 2, 0).numpy(), dtype=np.float32)
+        resized = cv2.resize(hwc, (size, size), interpolation=interpolation).reshape(size, size, -1)
+        parts.append(torch.from_numpy(np.ascontiguousarray(resized)).permute(2, 0, 1))
+    out = torch.cat(parts).contiguous()
     # averaging unit vectors shortens them; the rest are convex combinations and stay in range
     out[NORMAL] = out[NORMAL] / out[NORMAL].norm(dim=0, keepdim=True).clamp_min(1e-8)
     return out

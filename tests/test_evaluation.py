@@ -109,6 +109,18 @@ def test_resample_area_filters_and_renormalises_normals():
     assert torch.equal(evaluation.resample_maps(wide, 16), maps)
 
 
+@pytest.mark.parametrize("size", [64, 37, 150])
+def test_resample_takes_non_integer_factors(size):
+    # 100 -> 64 and 37 are non-integer area filters (OpenCV's takes <= 4 channels there), 150 enlarges
+    maps = procedural.generate(5, 100)
+    out = evaluation.resample_maps(maps, size)
+    assert out.shape == (10, size, size) and out.dtype == torch.float32
+    assert torch.allclose(out[0:3].norm(dim=0), torch.ones(size, size), atol=1e-5)
+    # each map's mean survives an area filter (and nearly a linear enlargement)
+    assert torch.allclose(out[3:].mean(dim=(1, 2)), maps[3:].mean(dim=(1, 2)), atol=2e-3)
+    assert out[3:].min() >= 0 and out[3:].max() <= 1
+
+
 def test_find_materials_reads_folders_strips_and_procedural(tmp_path):
     save_material(tmp_path / "b_folder", procedural.generate(1, 16))
     maps = procedural.generate(2, 16)
