@@ -189,8 +189,8 @@ def render_exact(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetu
 
     Args:
         svbrdf: ``[B, 10, H, W]`` float tensor (any float dtype; a numpy array also works) in the
-            CONVENTIONS layout: unit normal (``| |n| - 1 | <= 1e-3``, not renormalised), diffuse
-            albedo, roughness, specular albedo, all albedos and roughness in ``[0, 1]``.
+            CONVENTIONS layout: unit normal (``| |n| - 1 | <= checks.NORMAL_TOLERANCE``, not renormalised),
+            diffuse albedo, roughness, specular albedo, all albedos and roughness in ``[0, 1]``.
         pattern: ``[3, Hp, Wp]`` float tensor, the screen's RGB pattern, values in ``[0, 1]``
             (row 0 at the screen's ``+y`` edge, column 0 at its ``-x`` edge).
         setup: the capture geometry; ``None`` means ``CaptureSetup()``. Its ``intensity`` scales
@@ -232,7 +232,7 @@ def render_point_light(svbrdf: torch.Tensor, light_position: Sequence[float], in
 
     Args:
         svbrdf: ``[B, 10, H, W]`` float tensor, as for :func:`render_exact` (unit normals within
-            1e-3, not renormalised).
+            ``checks.NORMAL_TOLERANCE``, not renormalised).
         light_position: ``(3,)`` world position of the light (x, y, z).
         intensity: radiant intensity ``I`` of the light (a finite number >= 0).
         setup: gives the camera position and the map's world points; ``None`` means

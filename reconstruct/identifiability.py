@@ -121,15 +121,8 @@ def height_slopes(height: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     with the column and ``y`` decreasing with the row (row 0 is the ``+y`` edge), as the procedural
     generator's height fields are turned into normals."""
     _, h, w = height.shape
-
-    def grad(a: torch.Tensor, dim: int) -> torch.Tensor:
-        n = a.shape[dim]
-        first = a.narrow(dim, 1, 1) - a.narrow(dim, 0, 1)
-        last = a.narrow(dim, n - 1, 1) - a.narrow(dim, n - 2, 1)
-        inner = (a.narrow(dim, 2, n - 2) - a.narrow(dim, 0, n - 2)) / 2
-        return torch.cat([first, inner, last], dim=dim)
-
-    return grad(height, 2) * w, -grad(height, 1) * h
+    # torch.gradient: the same differences as the network's height output (network.height_to_normal)
+    return torch.gradient(height, dim=2)[0] * w, -torch.gradient(height, dim=1)[0] * h
 
 
 def height_normals(height: torch.Tensor) -> torch.Tensor:
