@@ -43,9 +43,20 @@ from reconstruct import procedural  # noqa: E402
 from reconstruct.patterns import BENCH_PATTERN_SIZE, bench_pattern  # noqa: E402
 
 ULP = 2.0 ** -23  # float32's unit roundoff at 1 (half its epsilon is the rounding bound)
+
+
+def _scaled_rsqrt(factor: str) -> str:
+    """A prefix that makes every ``rsqrt`` of the float build return ``rsqrt(x) * factor``: overloads
+    for the scalar and vector types, then ``rsqrt`` (a macro in PoCL's headers) redefined to them."""
+    types = ("float", "float2", "float3", "float4", "float8", "float16")
+    overloads = "".join(f"__attribute__((overloadable)) inline {t} scaled_rsqrt({t} x) "
+                        f"{{ return rsqrt(x) * ({factor}f); }}\n" for t in types)
+    return overloads + "#undef rsqrt\n#define rsqrt(x) scaled_rsqrt(x)\n"
+
+
 VARIANTS = {
-    "rsqrt +1 ulp": f"#define rsqrt(x) (rsqrt(x) * (real)(1.0 + {ULP!r}))\n",
-    "rsqrt -1 ulp": f"#define rsqrt(x) (rsqrt(x) * (real)(1.0 - {ULP!r}))\n",
+    "rsqrt +1 ulp": _scaled_rsqrt(repr(1.0 + ULP)),
+    "rsqrt -1 ulp": _scaled_rsqrt(repr(1.0 - ULP)),
     "no contraction": "#pragma OPENCL FP_CONTRACT OFF\n",
 }
 FETCHES = ("peak", "paper", "original")
