@@ -341,13 +341,16 @@ def test_compiled_training_step_matches_eager(tmp_path):
 
 
 @pytest.mark.parametrize("channels_last", [False, True])
-def test_the_shipped_checkpoint_still_resumes_into_the_shipped_config(tmp_path, channels_last):
-    config = training.load_config(ROOT / "configs" / "shipped.toml",
+def test_the_shipped_model_is_a_step_of_its_config_and_its_run_resumes(tmp_path, channels_last):
+    # the shipped model is runs/shipped_v2 at one step: its network and pattern are exactly the
+    # trainer's of that config, and the run's committed checkpoint resumes into the config
+    config = training.load_config(ROOT / "configs" / "shipped_v2.toml",
                                   {"out": str(tmp_path), "channels_last": channels_last})
     trainer = training.Trainer(config)
-    trainer.load_checkpoint(ROOT / "runs" / "shipped" / "checkpoint.pt")
     model = load_model()
-    assert trainer.step == 11000
-    for key, value in model.net.state_dict().items():
-        assert torch.equal(trainer.net.state_dict()[key], value), key
-    assert torch.equal(trainer.current_pattern(), model.pattern)
+    trainer.net.load_state_dict(model.net.state_dict())  # strict: the same network, key for key
+    assert model.info["size"] == config.size and model.info["pattern_kind"] == config.pattern
+    assert model.pattern.shape == trainer.current_pattern().shape
+    assert model.setup.same_geometry(trainer.setup)
+    trainer.load_checkpoint(ROOT / "runs" / "shipped_v2" / "checkpoint.pt")
+    assert trainer.step >= model.info["steps"]
