@@ -41,7 +41,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from ltcrender import render  # noqa: E402
-from reconstruct import baselines, load_model, procedural  # noqa: E402
+from reconstruct import baselines, load_model, outside_set, procedural  # noqa: E402
 from reconstruct.encoding import encode_svbrdf  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
 from reconstruct.metrics import map_rmse, stride_energy  # noqa: E402
@@ -99,6 +99,7 @@ def main() -> None:
     seeds = procedural.test_seeds(args.count)
     maps = procedural.generate_batch(seeds, base_config.size)
     truth_checker = checkerboard(maps)
+    outside_names, outside = outside_set.outside_materials(base_config.size)
 
     runs = sorted((d for d in args.runs.iterdir() if (d / "model.pt").is_file()),
                   key=lambda d: (recipe_and_seed(d)[0] != "baseline", recipe_and_seed(d)))
@@ -107,8 +108,11 @@ def main() -> None:
     recipes: dict[str, dict[int, dict]] = {}
     for run in runs:
         name, seed = recipe_and_seed(run)
-        r = score(load_model(run / "model.pt"), maps, seeds, args.cache)
+        model = load_model(run / "model.pt")
+        r = score(model, maps, seeds, args.cache)
         r["seconds"] = seconds_per_step(run)
+        outside_exact, _ = exact_inputs(model, outside, outside_names, args.cache)
+        r["outside"] = map_rmse(predict_batched(model, outside_exact), outside)["average"]
         recipes.setdefault(name, {})[seed] = r
         print(f"{run.name}: average {r['average']:.4f} after {r['steps']} steps", flush=True)
     runs_all = runs
@@ -145,13 +149,15 @@ def main() -> None:
              "seed and material, +- the standard error over seeds / over materials); metal layer / dielectric: "
              "that per-material mean on each part; re-render error: relative RMSE of the "
              "prediction rendered online under the run's pattern against the exact input (it includes the "
-             "online renderer's own error of a few per cent).",
+             "online renderer's own error of a few per cent); outside set: the average map RMSE on the "
+             f"{len(outside_names)} materials of the frozen outside set (`reconstruct/outside_set.py`, exact inputs "
+             "under each run's pattern), its mean over seeds and, paired by seed, its difference to the baseline.",
              "",
              "| recipe | seeds | s / step | normal | diffuse | roughness | specular | average (+- s.e. seeds) "
              "| vs baseline, average (+- s.e. seeds) | vs baseline, per-material mean (+- s.e. seeds / materials) "
-             f"| metal layer / dielectric | re-render error "
+             f"| metal layer / dielectric | outside set (vs baseline) | re-render error "
              f"| stride-2 share | stride-{s} share |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     baseline = recipes.get("baseline", {})
     for name, by_seed in recipes.items():
         rs = list(by_seed.values())
@@ -165,8 +171,11 @@ def main() -> None:
                       f"{float(per_material.std(unbiased=True)) / math.sqrt(len(per_material)):.4f}")
             pooled_mean, pooled_se = mean_se([by_seed[k]["average"] - baseline[k]["average"] for k in common])
             pooled = f"{pooled_mean:+.4f} +- {pooled_se:.4f}"
+            outside_diff = mean_se([by_seed[k]["outside"] - baseline[k]["outside"] for k in common])
+            outside_vs = f" ({outside_diff[0]:+.4f} +- {outside_diff[1]:.4f})"
         else:
             paired = pooled = "-"
+            outside_vs = ""
         per_material = torch.stack([r["per_material"] for r in rs]).mean(0)
         split = f"{float(per_material[metal].mean()):.4f} / {float(per_material[~metal].mean()):.4f}"
         times = [r["seconds"] for r in rs if r["seconds"] is not None]
@@ -178,14 +187,20 @@ def main() -> None:
                      f"{step_time} | "
                      + " | ".join(f"{mean_of[m]:.4f}" for m in MAPS)
                      + f" | {avg:.4f} +- {avg_se:.4f} | {pooled} | {paired} | {split} | "
+                     f"{sum(r['outside'] for r in rs) / len(rs):.4f}{outside_vs} | "
                      f"{100 * mean_of['rerender']:.1f} % | {checker[0]:.4f} | {checker[1]:.4f} |")
     train = procedural.generate_batch([procedural.train_seed(i) for i in range(MEAN_MAPS_MATERIALS)], base_config.size)
-    mean_pred = baselines.predict_mean_maps(baselines.mean_maps(train), maps)
+    mean = baselines.mean_maps(train)
+    mean_pred = baselines.predict_mean_maps(mean, maps)
     mean_rmse, mean_per_material = map_rmse(mean_pred, maps), per_material_average(mean_pred, maps)
     lines.append(f"| *mean maps, no image ({MEAN_MAPS_MATERIALS} training materials)* | | | "
                  + " | ".join(f"{mean_rmse[m]:.4f}" for m in MAPS) + f" | {mean_rmse['average']:.4f} | | | "
                  f"{float(mean_per_material[metal].mean()):.4f} / "
-                 f"{float(mean_per_material[~metal].mean()):.4f} | | | |")
+                 f"{float(mean_per_material[~metal].mean()):.4f} | "
+                 f"{map_rmse(baselines.predict_mean_maps(mean, outside), outside)['average']:.4f} | | | |")
+    constant = baselines.predict_mean_maps(baselines.best_constant_material(outside), outside)
+    lines.append("| *best constant material for the outside set, no image* | | | | | | | | | | | "
+                 f"{map_rmse(constant, outside)['average']:.4f} | | | |")
     lines += ["", f"Checkerboard, as the share of the encoded maps' non-constant power at the frequencies of a "
               f"period-2 and a period-{s} pattern (white noise: {3 / (base_config.size ** 2 - 1):.4f} and "
               f"{(s * s - 1) / (base_config.size ** 2 - 1):.4f}); the true maps: {truth_checker[0]:.4f} and "
