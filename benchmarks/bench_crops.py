@@ -73,7 +73,6 @@ def main() -> None:
     sets = {"held-out v1": procedural.generate_batch(seeds, size),
             "held-out v2": torch.stack([procedural.generate_with_info(s, size, "v2")[0] for s in seeds]),
             "outside set": outside_set.outside_materials(size)[1]}
-    constant = baselines.best_constant_material(sets["outside set"])
     arms = [(f"start, step {args.start_step}", start_model, None)]
     for run in map(Path, args.runs):
         arms.append((run.name, load_model(run / "model.pt"), steps_and_seconds(run, args.start_step)))
@@ -98,6 +97,7 @@ def main() -> None:
             diff_text = f"{float(diff.mean()):+.4f} +- {2 * float(diff.std() / len(diff) ** 0.5):.4f}"
             lines.append(f"| {name} | {steps} | {rate} | {set_name} | " + " | ".join(f"{m[k]:.4f}" for k in MAPS)
                          + f" | {diff_text if name != reference[0] else '-'} |")
+    constant = baselines.best_constant_material(sets["outside set"])
     const = map_rmse(baselines.predict_mean_maps(constant, sets["outside set"]), sets["outside set"])
     lines += ["", f"Outside set, best constant material (no image): average {const['average']:.4f}."]
     text = "## Crops against whole samples at equal wall clock\n\n" + "\n".join(lines)

@@ -229,7 +229,6 @@ def _one_torch_thread() -> Iterator[None]:
         torch.set_num_threads(threads)
 
 
-
 def _fit_inputs(svbrdf: torch.Tensor, photo: torch.Tensor, mask: torch.Tensor | None,
                 pattern: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Detached float32 copies of the start maps, the photo (non-finite pixels zeroed) and the
@@ -238,6 +237,7 @@ def _fit_inputs(svbrdf: torch.Tensor, photo: torch.Tensor, mask: torch.Tensor | 
     mask = torch.ones_like(photo[:, :1], dtype=torch.bool) if mask is None else mask.bool()
     mask = mask & torch.isfinite(photo).all(dim=1, keepdim=True)
     return svbrdf.detach().float().contiguous(), torch.nan_to_num(photo), mask, pattern.detach().float()
+
 
 def refine(svbrdf: torch.Tensor, photo: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup,
            options: RefineOptions | None = None, mask: torch.Tensor | None = None,

@@ -445,8 +445,9 @@ def _loop(trainer: Trainer, config: TrainConfig, log: RunLog | None,
         row = trainer.train_step()
         row["seconds"] = time.perf_counter() - start
         step = trainer.step
-        # every rank stops on the same step: rank 0's clock decides
-        out_of_time = _agreed(time_limit is not None and row["seconds"] >= time_limit)
+        # every rank stops on the same step: rank 0's clock decides (every rank has the same limit,
+        # so without one no rank waits on a broadcast)
+        out_of_time = time_limit is not None and _agreed(row["seconds"] >= time_limit)
         if log is not None:
             log.step(row)
             if step % config.log_every == 0:
