@@ -29,7 +29,7 @@ from benchmarks_md import write_section
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench_model import per_material_average  # noqa: E402
+from bench_model import MEAN_MAPS_MATERIALS, per_material_average  # noqa: E402
 
 from reconstruct import baselines, load_model, outside_set, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
@@ -97,9 +97,16 @@ def main() -> None:
             diff_text = f"{float(diff.mean()):+.4f} +- {2 * float(diff.std() / len(diff) ** 0.5):.4f}"
             lines.append(f"| {name} | {steps} | {rate} | {set_name} | " + " | ".join(f"{m[k]:.4f}" for k in MAPS)
                          + f" | {diff_text if name != reference[0] else '-'} |")
+    train = procedural.generate_batch([procedural.train_seed(i) for i in range(MEAN_MAPS_MATERIALS)], size)
+    mean = baselines.mean_maps(train)
+    for set_name, maps in sets.items():
+        m = map_rmse(baselines.predict_mean_maps(mean, maps), maps)
+        lines.append(f"| *mean maps, no image ({MEAN_MAPS_MATERIALS} training materials)* | | | {set_name} | "
+                     + " | ".join(f"{m[k]:.4f}" for k in MAPS) + " | |")
     constant = baselines.best_constant_material(sets["outside set"])
-    const = map_rmse(baselines.predict_mean_maps(constant, sets["outside set"]), sets["outside set"])
-    lines += ["", f"Outside set, best constant material (no image): average {const['average']:.4f}."]
+    m = map_rmse(baselines.predict_mean_maps(constant, sets["outside set"]), sets["outside set"])
+    lines.append("| *best constant material for the set, no image* | | | outside set | "
+                 + " | ".join(f"{m[k]:.4f}" for k in MAPS) + " | |")
     text = "## Crops against whole samples at equal wall clock\n\n" + "\n".join(lines)
     print(text)
     write_section(ROOT / "BENCHMARKS.md", "crops", text)
