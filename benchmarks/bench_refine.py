@@ -33,6 +33,11 @@ Two more parts, each its own block inside the section (``--part``; ``main`` is t
   ``refine.WHOLE_MAX_PIXELS``) and tile by tile (``refine_tiled``, ``--refine-tiles``), under the
   default limit and without it: time, steps, re-render error, map RMSE and the refinement's peak
   memory (each run in a fresh process, its peak resident memory reset after the kernels are built);
+- ``limits``: two candidate causes of the study's finding, on the tuning materials at the model's
+  size: the online renderer's own error (the same refinement against LTC-rendered photos, where
+  its renderer is exact) and the want of a learned prior (the refinement in the network's weight
+  space, test-time adaptation as in Gao et al. 2019's deep inverse rendering, with the per-pixel
+  refinement's data and prior terms);
 - ``study``: why the maps do not get better, on *tuning* materials (training-range seeds
   ``TUNING_SEED_START + k``, none of the benchmark's, never the outside set), at 64 x 64
   (``--study-size``) with exact inputs: a linearised analysis at the network's maps (how much of each map's error the
@@ -40,7 +45,7 @@ Two more parts, each its own block inside the section (``--part``; ``main`` is t
   other prior widths, image sigma, smoothness, free maps and a low-resolution correction, per map
   with the direction the correction takes against the error.
 
-    python benchmarks/bench_refine.py [--part main|tiled|study|all] [--count 6] [--photos 3]
+    python benchmarks/bench_refine.py [--part main|tiled|study|limits|all] [--count 6] [--photos 3]
                                       [--tuning 6] [--study-size 64] [--cache /tmp/bench_cache] [--no-write]
 """
 
@@ -72,7 +77,7 @@ from reconstruct.refine import RefineOptions, refine, refine_tiled, rerender_err
 from reconstruct.relight import relight_lights  # noqa: E402
 
 SECTION = "refine"
-PARTS = ("main", "tiled", "study")
+PARTS = ("main", "tiled", "study", "limits")
 MAPS = ("normal", "diffuse", "roughness", "specular")
 RERENDER_TARGET, MAP_TARGET = 0.5, 0.85
 TILED_SIZE = 512
@@ -525,6 +530,136 @@ def study_part(args, model, header: list[str]) -> str:
     return "\n".join(lines)
 
 
+ADAPT_STEPS = 100
+# (label, which weights, Adam's peak rate): the output convolution, the decoder half (upsamplers,
+# decoder blocks, output), every weight at two rates, and the network's input (a per-pixel,
+# per-channel log-gain on the photo it sees) instead of its weights
+ADAPT_CONFIGS = [("output convolution", "ending", 1e-3), ("decoder", "decoder", 1e-4), ("all weights", "all", 3e-5),
+                 ("all weights, 3x the rate", "all", 1e-4), ("the network's input", "input", 3e-2)]
+
+
+def adapt_network(model, photo: torch.Tensor, which: str, lr: float, steps: int = ADAPT_STEPS) -> torch.Tensor:
+    """Maps ``[1, 10, H, W]`` of the network adapted to one ``photo [1, 3, H, W]``: Adam on the chosen
+    weights (or on a log-gain of its input) minimising the per-pixel refinement's objective at its
+    shipped widths (data term with free gains, prior towards the network's own first maps), with a
+    half-cosine decay of the rate. A copy of the network; the model is left as it was."""
+    import copy
+
+    from reconstruct.identifiability import NOISE_RELATIVE, encoded_parts, noise_sigma
+    from reconstruct.refine import GAIN_SIGMA, IMAGE_SIGMA, PRIOR_SIGMA, _best_gains
+
+    net = copy.deepcopy(model.net).eval().requires_grad_(False)
+    params = {"all": list(net.parameters()), "ending": list(net.ending.parameters()),
+              "decoder": [p for m in (net.ups, net.decoders, net.ending) for p in m.parameters()], "input": []}[which]
+    log_gain = torch.zeros_like(photo, requires_grad=which == "input")
+    for p in params:
+        p.requires_grad_(True)
+    adam = torch.optim.Adam(params or [log_gain], lr=lr)
+    sigma = noise_sigma(photo) * (IMAGE_SIGMA / NOISE_RELATIVE)
+    widths = dict(zip(MAPS, PRIOR_SIGMA, strict=True))
+
+    def maps_now() -> torch.Tensor:
+        out = net(photo * log_gain.exp())
+        return torch.cat([torch.nn.functional.normalize(out[:, 0:3], dim=1), out[:, 3:]], 1)
+
+    with torch.no_grad():
+        prior = encoded_parts(maps_now())
+    for step in range(steps):
+        for group in adam.param_groups:
+            group["lr"] = lr * 0.5 * (1 + math.cos(math.pi * step / steps))
+        maps = maps_now()
+        image = render(maps, model.pattern, model.setup)
+        gains = _best_gains(image.detach(), photo, 1 / sigma ** 2, GAIN_SIGMA)[:, :, None, None]
+        enc = encoded_parts(maps)
+        loss = (((gains * image - photo) / sigma) ** 2).sum() + sum((((enc[m] - prior[m]) / widths[m]) ** 2).sum()
+                                                                   for m in MAPS)
+        adam.zero_grad()
+        loss.backward()
+        adam.step()
+    with torch.no_grad():
+        return maps_now()
+
+
+def limits_part(args, model, header: list[str]) -> str:
+    """The renderer's error and a learned prior as causes (module docstring)."""
+    import bench_model
+
+    from reconstruct.identifiability import NOISE_RELATIVE, noise_sigma
+    from reconstruct.inference import predict_maps
+    from reconstruct.refine import GAIN_SIGMA, IMAGE_SIGMA, _best_gains
+
+    torch.set_num_threads(1)  # the refinement's own setting (refine._one_torch_thread)
+    size = int(model.info.get("size", 128))
+    seeds = [TUNING_SEED_START + k for k in range(args.tuning)]
+    truth = torch.stack([procedural.generate(s, size) for s in seeds])
+    exact, _ = bench_model.exact_renders(truth, seeds, model.pattern, model.setup, model.pattern_kind, args.cache)
+    with torch.no_grad():
+        ltc = render(truth, model.pattern, model.setup)
+    truth_error = rerender_error(truth, exact, model.pattern, model.setup)
+    lines = ["### What stops the maps: the renderer's error or the prior", "", *header, "",
+             f"{len(seeds)} tuning materials (seeds {seeds[0]}..{seeds[-1]}, the study's) at the model's {size} x "
+             f"{size}. The truth's LTC render is {100 * float(truth_error.min()):.1f} to "
+             f"{100 * float(truth_error.max()):.1f} % off its exact one. Average map RMSE over the set (pooled), "
+             "each map's, and the re-render error (relative, with the result's gains).", "",
+             "| photo | maps | avg map RMSE (x network) | " + " | ".join(MAPS) + " | re-render | s |",
+             "|---|---|---|" + "---|" * len(MAPS) + "---|---|"]
+    summary: dict[str, float] = {}
+
+    def row(kind: str, label: str, maps: torch.Tensor, photo: torch.Tensor, net_rmse: dict, seconds: float,
+            gains: torch.Tensor | None = None) -> None:
+        if gains is None:
+            sigma = noise_sigma(photo) * (IMAGE_SIGMA / NOISE_RELATIVE)
+            with torch.no_grad():
+                gains = _best_gains(render(maps, model.pattern, model.setup), photo, 1 / sigma ** 2, GAIN_SIGMA)
+        rmse = map_rmse(maps, truth)
+        ratio = rmse["average"] / net_rmse["average"]
+        summary[f"{kind}: {label}"] = ratio
+        error = float(rerender_error(maps, photo, model.pattern, model.setup, gains).mean())
+        lines.append(f"| {kind} | {label} | {rmse['average']:.4f} ({ratio:.3f}x) | "
+                     + " | ".join(f"{rmse[m]:.4f}" for m in MAPS) + f" | {error:.4f} | {seconds:.0f} |")
+        print(f"limits: {kind}, {label} done", file=sys.stderr, flush=True)
+
+    for kind, photo in (("exact", exact), ("LTC", ltc)):
+        with torch.no_grad():
+            net = torch.cat([predict_maps(model, photo[k:k + 1]) for k in range(len(seeds))])
+        net_rmse = map_rmse(net, truth)
+        row(kind, "network", net, photo, net_rmse, 0.0, torch.ones(len(seeds), 3))
+        for label, options in (("per-pixel refinement (svbrdf-run --refine)", RefineOptions(time_limit=None)),
+                               ("per-pixel, widths (0.045, 0.03, 0.08, 0.03)",
+                                RefineOptions(time_limit=None, prior_sigma=(0.045, 0.03, 0.08, 0.03)))):
+            start = time.perf_counter()
+            result = refine(net, photo, model.pattern, model.setup, options)
+            row(kind, label, result.svbrdf, photo, net_rmse, time.perf_counter() - start, result.gains)
+        linear = dict(linear_study(net, truth, photo, model))
+        for source in ("linearised image", "actual residual"):
+            wiener = linear[f"linear update, the error's covariance (Wiener), {source}"]
+            ratio = wiener["average"] / linear["network"]["average"]
+            summary[f"{kind}: Wiener, {source}"] = ratio
+            lines.append(f"| {kind} | linear update, the error's covariance (Wiener), {source} (in the Jacobian's "
+                         f"parameters) | {wiener['average']:.4f} ({ratio:.3f}x) | "
+                         + " | ".join(f"{wiener[m]:.4f}" for m in MAPS) + " | | |")
+        if kind != "exact":
+            continue
+        for label, which, lr in ADAPT_CONFIGS:
+            start = time.perf_counter()
+            maps = torch.cat([adapt_network(model, photo[k:k + 1], which, lr) for k in range(len(seeds))])
+            row(kind, f"network adapted, {label} (lr {lr:g}, {ADAPT_STEPS} steps)", maps, photo, net_rmse,
+                time.perf_counter() - start)
+    adapted = {k: v for k, v in summary.items() if "adapted" in k}
+    best = min(adapted, key=adapted.get)
+    lines += ["", f"In short: against LTC-rendered photos, where the refinement's renderer is exact, the per-pixel "
+              f"refinement gives {summary['LTC: per-pixel refinement (svbrdf-run --refine)']:.3f}x (exact photos "
+              f"{summary['exact: per-pixel refinement (svbrdf-run --refine)']:.3f}x) and the Wiener update from the "
+              f"actual residual {summary['LTC: Wiener, actual residual']:.3f}x (exact "
+              f"{summary['exact: Wiener, actual residual']:.3f}x) against "
+              f"{summary['LTC: Wiener, linearised image']:.3f}x "
+              "from the linearised image: the online renderer's error is not what stops the maps; the renderer's "
+              "response to an error of the network's size is. Adapting the network itself to the photo, so that every "
+              f"correction is one the network can express, is worse still: {min(adapted.values()):.3f}x at best "
+              f"({best.split(': ', 1)[1]}) to {max(adapted.values()):.3f}x.", "", load_line("at end")]
+    return "\n".join(lines)
+
+
 # --------------------------------------------------------------------------- parts and the section
 def _nested_blocks(text: str) -> list[str]:
     """The parts' blocks (``<!-- refine-NAME:begin -->`` ... ``end``) inside the refine section."""
@@ -568,7 +703,8 @@ def main(argv: list[str] | None = None) -> int:
     header = machine_lines([str(Path(__file__).relative_to(ROOT)), *argv])
     model = load_model()
     for part in PARTS if args.part == "all" else (args.part,):
-        text = {"main": main_part, "tiled": tiled_part, "study": study_part}[part](args, model, header)
+        text = {"main": main_part, "tiled": tiled_part, "study": study_part, "limits": limits_part}[part](
+            args, model, header)
         print(text)
         if not args.no_write:
             write_part(part, text)
