@@ -20,9 +20,12 @@ Per layers: the average on the held-out materials with a metal layer and on the 
 
 The checkerboard at initialisation: the same figures for freshly built networks of the baseline
 recipe's shape with the default and the ICNR upsampler initialisation, ``--init-seeds`` each.
-Writes the ``<!-- levers -->`` section of BENCHMARKS.md.
+Writes the ``<!-- levers -->`` section of BENCHMARKS.md; ``--reference NAME`` compares against
+recipe NAME instead of the baseline (``--section`` names the section it then writes, and
+``--init-seeds 0`` leaves the initialisation table out).
 
-    python benchmarks/bench_levers.py [--runs runs/recipe_quick] [--count 48]
+    python benchmarks/bench_levers.py [--runs runs/recipe_quick] [--count 48] [--reference baseline]
+                                      [--section levers] [--init-seeds 3]
 """
 
 from __future__ import annotations
@@ -94,7 +97,10 @@ def main() -> None:
     p.add_argument("--count", type=int, default=48, help="held-out materials")
     p.add_argument("--init-seeds", type=int, default=3, help="fresh networks per initialisation")
     p.add_argument("--cache", type=Path, default=Path("/tmp/bench_cache"))
+    p.add_argument("--reference", default="baseline", help="the recipe the others are paired with")
+    p.add_argument("--section", default="levers", help="the BENCHMARKS.md section written")
     args = p.parse_args()
+    ref = args.reference
     base_config = load_config(ROOT / "configs" / "experiments" / "recipe_baseline.toml")
     seeds = procedural.test_seeds(args.count)
     maps = procedural.generate_batch(seeds, base_config.size)
@@ -102,7 +108,7 @@ def main() -> None:
     outside_names, outside = outside_set.outside_materials(base_config.size)
 
     runs = sorted((d for d in args.runs.iterdir() if (d / "model.pt").is_file()),
-                  key=lambda d: (recipe_and_seed(d)[0] != "baseline", recipe_and_seed(d)))
+                  key=lambda d: (recipe_and_seed(d)[0] != ref, recipe_and_seed(d)))
     metal = torch.tensor([material_group(procedural.generate_with_info(seed, 8)[1]) != "classic, dielectric"
                           for seed in seeds])
     recipes: dict[str, dict[int, dict]] = {}
@@ -118,10 +124,10 @@ def main() -> None:
     runs_all = runs
     runs = [d for d in runs if recipe_and_seed(d)[1] == 0] or runs
 
-    # Fresh networks under the baseline run's pattern (or a grey screen without one).
+    # Fresh networks under the reference run's pattern (or a grey screen without one).
     reference = load_model(runs[0] / "model.pt") if runs else None
     init_rows = []
-    for init in ("default", "icnr"):
+    for init in ("default", "icnr") if args.init_seeds else ():
         values = []
         for seed in range(args.init_seeds):
             torch.manual_seed(seed)
@@ -134,16 +140,20 @@ def main() -> None:
         print(f"init {init}: stride-2 share {init_rows[-1][1][0]:.4f}", flush=True)
 
     s = STRIDES[1]
-    lines = ["## Levers of issue 15 at quick-run scale (`benchmarks/bench_levers.py`)", "",
+    against = "" if ref == "baseline" else f" against `{ref}`"
+    options = "".join(f" --{k.replace('_', '-')} {v}" for k, v in (("reference", ref), ("section", args.section),
+                                                                   ("init_seeds", args.init_seeds))
+                      if v != p.get_default(k))
+    lines = [f"## Levers of issue 15 at quick-run scale{against} (`benchmarks/bench_levers.py`)", "",
              f"Command: `python benchmarks/bench_levers.py --count {args.count}"
-             f"{'' if args.runs == ROOT / 'runs' / 'recipe_quick' else ' --runs ' + str(args.runs)}` "
+             f"{'' if args.runs == ROOT / 'runs' / 'recipe_quick' else ' --runs ' + str(args.runs)}{options}` "
              f"(runs: {', '.join(d.name for d in runs_all)}) after training each "
              f"`configs/experiments/recipe_<name>.toml` over seeds with `scripts/train_recipes.sh` (one run at a "
              f"time, one core): {base_config.size} x {base_config.size}, batch {base_config.batch}, "
              f"{base_config.steps} steps, equal steps for every recipe (s / step: the network's share of a step "
              "from each run's log, mean over seeds, measured under whatever else the machine ran). Scored on "
              f"{args.count} held-out procedural materials ({int(metal.sum())} with a metal layer) with exact-rendered "
-             "inputs under each run's own learned pattern. Figures are means over the seeds; vs baseline (negative "
+             f"inputs under each run's own learned pattern. Figures are means over the seeds; vs {ref} (negative "
              "is better), paired by seed: of the average (the set's RMSE per map, which large errors dominate) "
              "and of the per-material mean of each material's average (every material counts alike; paired by "
              "seed and material, +- the standard error over seeds / over materials); metal layer / dielectric: "
@@ -151,18 +161,18 @@ def main() -> None:
              "prediction rendered online under the run's pattern against the exact input (it includes the "
              "online renderer's own error of a few per cent); outside set: the average map RMSE on the "
              f"{len(outside_names)} materials of the frozen outside set (`reconstruct/outside_set.py`, exact inputs "
-             "under each run's pattern), its mean over seeds and, paired by seed, its difference to the baseline.",
+             f"under each run's pattern), its mean over seeds and, paired by seed, its difference to {ref}.",
              "",
              "| recipe | seeds | s / step | normal | diffuse | roughness | specular | average (+- s.e. seeds) "
-             "| vs baseline, average (+- s.e. seeds) | vs baseline, per-material mean (+- s.e. seeds / materials) "
-             f"| metal layer / dielectric | outside set (vs baseline) | re-render error "
+             f"| vs {ref}, average (+- s.e. seeds) | vs {ref}, per-material mean (+- s.e. seeds / materials) "
+             f"| metal layer / dielectric | outside set (vs {ref}) | re-render error "
              f"| stride-2 share | stride-{s} share |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    baseline = recipes.get("baseline", {})
+    baseline = recipes.get(ref, {})
     for name, by_seed in recipes.items():
         rs = list(by_seed.values())
         avg, avg_se = mean_se([r["average"] for r in rs])
-        common = sorted(set(by_seed) & set(baseline)) if name != "baseline" else []
+        common = sorted(set(by_seed) & set(baseline)) if name != ref else []
         if common:
             diffs = [by_seed[k]["per_material"] - baseline[k]["per_material"] for k in common]
             seed_mean, seed_se = mean_se([float(d.mean()) for d in diffs])
@@ -201,7 +211,8 @@ def main() -> None:
     constant = baselines.predict_mean_maps(baselines.best_constant_material(outside), outside)
     lines.append("| *best constant material for the outside set, no image* | | | | | | | | | | | "
                  f"{map_rmse(constant, outside)['average']:.4f} | | | |")
-    lines += ["", f"Checkerboard, as the share of the encoded maps' non-constant power at the frequencies of a "
+    lines += [""] if not init_rows else [
+              "", f"Checkerboard, as the share of the encoded maps' non-constant power at the frequencies of a "
               f"period-2 and a period-{s} pattern (white noise: {3 / (base_config.size ** 2 - 1):.4f} and "
               f"{(s * s - 1) / (base_config.size ** 2 - 1):.4f}); the true maps: {truth_checker[0]:.4f} and "
               f"{truth_checker[1]:.4f}. At initialisation (mean of {args.init_seeds} fresh networks of the "
@@ -211,7 +222,7 @@ def main() -> None:
         lines.append(f"| {init} | {c2:.4f} | {cs:.4f} |")
     text = "\n".join(lines)
     print(text)
-    write_section(ROOT / "BENCHMARKS.md", "levers", text)
+    write_section(ROOT / "BENCHMARKS.md", args.section, text)
 
 
 if __name__ == "__main__":

@@ -48,7 +48,9 @@ class TrainConfig:
     pattern: str = "learned"  # learned | constant | linear | step | point | picked:PATH
     pattern_size: int = 256
     lr: float = 5e-4  # network (Adam)
-    pattern_lr: float = 0.02  # pattern logits (Adam)
+    # pattern logits (Adam); 0 holds a learned pattern where it stands (a resumed run keeps its
+    # checkpoint's): the pattern a model ships with, and the captures made for it, stay valid
+    pattern_lr: float = 0.02
     pattern_parametrization: str = "sigmoid"  # or "centred": each channel's gain fixed (patterns.py)
     pattern_grid: int = 0  # 0: one logit per texel; N: N x N logits upsampled bilinearly (patterns.py)
     pattern_start: str = "grey"  # a learned pattern's first value: "grey" (0.5) or "ramp" (patterns.ramp_pattern)
@@ -94,9 +96,11 @@ class TrainConfig:
         for name in positive:
             if getattr(self, name) <= 0:
                 raise InputError(f"config: {name} must be a positive integer, got {getattr(self, name)!r}")
-        for name in ("lr", "pattern_lr", "critic_lr", "checkpoint_minutes"):
+        for name in ("lr", "critic_lr", "checkpoint_minutes"):
             if not getattr(self, name) > 0:
                 raise InputError(f"config: {name} must be positive, got {getattr(self, name)!r}")
+        if not self.pattern_lr >= 0:
+            raise InputError(f"config: pattern_lr must be >= 0 (0: the pattern held), got {self.pattern_lr!r}")
         for name in ("pixel_weight", "adversarial_weight", "noise", "perturb_shift", "perturb_tilt",
                      "perturb_intensity"):
             if not getattr(self, name) >= 0:

@@ -304,7 +304,7 @@ class Trainer:
             for p in self.critic.parameters():
                 p.requires_grad_(True)
         self.opt_net.step()
-        if self.opt_pattern:
+        if self.opt_pattern and self.config.pattern_lr > 0:  # 0: held (Adam at rate 0 would still move its moments)
             self.opt_pattern.step()
         t4 = time.perf_counter()
         staged_network = self.staging.seconds - staged  # the gradients' way back, and the rendering loss's

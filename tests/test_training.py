@@ -45,6 +45,18 @@ def test_a_few_steps_write_everything_and_learn_the_pattern(tmp_path):
     assert split["staging"] == 0.0  # on the CPU nothing is copied
 
 
+def test_pattern_lr_zero_holds_the_resumed_pattern_while_the_network_learns(tmp_path):
+    first = training.train(tiny_config(tmp_path, 2))
+    pattern, weights = first.current_pattern(), [p.detach().clone() for p in first.net.parameters()]
+    held = training.train(tiny_config(tmp_path, 4, pattern_lr=0.0), resume=True)
+    assert held.step == 4
+    assert torch.equal(held.current_pattern(), pattern)
+    assert torch.equal(load_model(tmp_path / "model.pt").pattern, pattern)
+    assert any(not torch.equal(a, b.detach()) for a, b in zip(weights, held.net.parameters(), strict=True))
+    with pytest.raises(InputError, match="pattern_lr"):
+        tiny_config(tmp_path, 1, pattern_lr=-0.1)
+
+
 def read_csv(path: Path) -> list[list[str]]:
     with open(path, newline="") as f:
         return list(csv.reader(f))
