@@ -58,6 +58,10 @@ class TrainConfig:
     lr_schedule: str = "constant"  # or "cosine": every learning rate decays to 0 at `steps` ...
     lr_decay_from: int = 0  # ... along a half cosine starting at this step
     lr_min: float = 0.0  # the network's learning rate at the cosine's end (the others scale alike)
+    # > 0: an exponential moving average of the network's weights with this decay per step (0.999:
+    # about the last 1000 steps) is what is validated and exported, so that a step at a constant
+    # learning rate ships without the rate's noise in its weights; 0: the weights as they stand
+    ema: float = 0.0
     pixel_weight: float = losses.PIXEL_WEIGHT
     adversarial_weight: float = losses.ADVERSARIAL_WEIGHT
     normal_loss: str = "l1"  # or "l2" (losses.NORMAL_L2_WEIGHT * squared error of the normal map)
@@ -119,6 +123,8 @@ class TrainConfig:
                              '"point") has no oracle: use renderer = "opencl"')
         if not 0 <= self.lr_min < self.lr:
             raise InputError(f"config: lr_min must be in [0, lr), got {self.lr_min!r}")
+        if not 0 <= self.ema < 1:
+            raise InputError(f"config: ema must be in [0, 1) (0: off), got {self.ema!r}")
         if not self.render_loss_weight >= 0:
             raise InputError(f"config: render_loss_weight must be >= 0, got {self.render_loss_weight!r}")
         if self.render_loss_weight and self.pattern == "point":

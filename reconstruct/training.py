@@ -161,6 +161,8 @@ class Trainer:
             self.critic_ddp = DDP(self.critic, device_ids=ids) if self.critic else None
             self.pattern_ddp = DDP(self.pattern_module, device_ids=ids) if self.learned else None
         self.net_train = torch.compile(self.net_ddp) if config.compile else self.net_ddp
+        # the weights validated and exported with `ema` > 0 (average_weights)
+        self.ema_net = copy.deepcopy(self.net).requires_grad_(False) if config.ema else None
         self.batches = BatchSpec(config.data, config.size, config.seed, config.batch, self.rank, self.world,
                                  config.families)
         self.loader = None  # the data workers' BatchLoader, started by the first batch
@@ -304,6 +306,7 @@ class Trainer:
             for p in self.critic.parameters():
                 p.requires_grad_(True)
         self.opt_net.step()
+        self.average_weights()
         if self.opt_pattern and self.config.pattern_lr > 0:  # 0: held (Adam at rate 0 would still move its moments)
             self.opt_pattern.step()
         t4 = time.perf_counter()
@@ -318,6 +321,19 @@ class Trainer:
                 "adversarial": terms.get("adversarial", 0.0), "critic": logs["critic"],
                 "render": terms.get("render", 0.0)}
 
+    @torch.no_grad()
+    def average_weights(self) -> None:
+        """With ``ema`` > 0: ``ema_net = ema * ema_net + (1 - ema) * net``, weights and buffers."""
+        if self.ema_net is None:
+            return
+        averaged = [*self.ema_net.parameters(), *self.ema_net.buffers()]
+        current = [*self.net.parameters(), *self.net.buffers()]
+        torch._foreach_lerp_(averaged, current, 1.0 - self.config.ema)
+
+    def shipped_net(self) -> SVBRDFNet:
+        """The network validated and exported: the weights' average with ``ema`` > 0, else the net."""
+        return self.net if self.ema_net is None else self.ema_net
+
     # ----------------------------------------------------------------- validation
     @torch.no_grad()
     def validate(self) -> dict[str, float]:
@@ -329,7 +345,7 @@ class Trainer:
         preds = []
         for i in range(0, len(image), 8):
             with self.autocast():
-                preds.append(self.net(self.net_input(self.staging.to_device(image[i:i + 8]))).float().cpu())
+                preds.append(self.shipped_net()(self.net_input(self.staging.to_device(image[i:i + 8]))).float().cpu())
         self.val_images = image.cpu()  # the oracle's are on the device
         return map_rmse(torch.cat(preds), self.val_maps)
 
@@ -339,6 +355,7 @@ class Trainer:
         return _on_cpu({
             "format": CHECKPOINT_FORMAT, "step": self.step, "config": dataclasses.asdict(self.config),
             "net_config": self.net.config(), "net": self.net.state_dict(), "opt_net": self.opt_net.state_dict(),
+            "ema_net": self.ema_net.state_dict() if self.ema_net is not None else {},
             "critic": self.critic.state_dict() if self.critic else {},
             "opt_critic": self.opt_critic.state_dict() if self.critic else {},
             "pattern_logits": self.pattern_module.logits.detach().clone() if self.learned else torch.empty(0),
@@ -362,7 +379,10 @@ class Trainer:
 
     def export_model(self, path: str | os.PathLike) -> None:
         info = {"steps": self.step, "pattern_kind": self.config.pattern, "size": self.config.size}
-        net = self.net if self.device.type == "cpu" else copy.deepcopy(self.net).cpu()
+        if self.ema_net is not None:
+            info["ema"] = self.config.ema
+        shipped = self.shipped_net()
+        net = shipped if self.device.type == "cpu" else copy.deepcopy(shipped).cpu()
         ReconstructionModel(net, self.current_pattern(), self.setup, info).save(path)
         self.net.train()
 
@@ -371,6 +391,8 @@ class Trainer:
         try:
             self.net.load_state_dict(data["net"])
             self.opt_net.load_state_dict(data["opt_net"])
+            if self.ema_net is not None:  # a checkpoint without one (ema switched on at a resume) starts it here
+                self.ema_net.load_state_dict(data.get("ema_net") or data["net"])
             if self.critic:
                 self.critic.load_state_dict(data["critic"])
                 self.opt_critic.load_state_dict(data["opt_critic"])

@@ -57,6 +57,44 @@ def test_pattern_lr_zero_holds_the_resumed_pattern_while_the_network_learns(tmp_
         tiny_config(tmp_path, 1, pattern_lr=-0.1)
 
 
+def test_ema_averages_the_weights_step_by_step_and_is_what_ships(tmp_path):
+    decay = 0.75
+    trainer = training.Trainer(tiny_config(tmp_path, 3, ema=decay))
+    expected = [p.detach().clone() for p in trainer.net.parameters()]
+    for _ in range(3):
+        trainer.train_step()
+        expected = [decay * e + (1 - decay) * p.detach() for e, p in zip(expected, trainer.net.parameters(),
+                                                                           strict=True)]
+    trainer.close()
+    averaged = list(trainer.ema_net.parameters())
+    for e, a in zip(expected, averaged, strict=True):
+        torch.testing.assert_close(a, e, rtol=1e-5, atol=1e-7)
+    assert any(not torch.equal(a, p) for a, p in zip(averaged, trainer.net.parameters(), strict=True))
+    trainer.export_model(tmp_path / "ema_model.pt")
+    shipped = load_model(tmp_path / "ema_model.pt")
+    assert shipped.info["ema"] == decay
+    for a, b in zip(shipped.net.parameters(), averaged, strict=True):
+        assert torch.equal(a, b)
+
+
+def test_ema_resumes_exactly_and_starts_from_a_checkpoint_without_one(tmp_path):
+    straight, resumed, late = tmp_path / "straight", tmp_path / "resumed", tmp_path / "late"
+    a = training.train(tiny_config(straight, 4, ema=0.9))
+    training.train(tiny_config(resumed, 2, ema=0.9))
+    b = training.train(tiny_config(resumed, 4, ema=0.9), resume=True)
+    for x, y in zip(a.ema_net.parameters(), b.ema_net.parameters(), strict=True):
+        assert torch.equal(x, y)
+    before = training.train(tiny_config(late, 2))  # no average in this checkpoint
+    start = [p.detach().clone() for p in before.net.parameters()]
+    switched = training.Trainer(tiny_config(late, 4, ema=0.9))
+    switched.load_checkpoint(late / "checkpoint.pt")
+    for x, y in zip(switched.ema_net.parameters(), start, strict=True):
+        assert torch.equal(x, y)
+    for bad in (1.0, -0.1):
+        with pytest.raises(InputError, match="ema"):
+            tiny_config(tmp_path, 1, ema=bad)
+
+
 def read_csv(path: Path) -> list[list[str]]:
     with open(path, newline="") as f:
         return list(csv.reader(f))
