@@ -140,8 +140,11 @@ def main() -> None:
             orel = other.relative_to(ROOT) if other.is_relative_to(ROOT) else other
             pts = ", ".join(f"{a}: {b:.4f}" for a, b in zip(s2, e2, strict=True) if a % 1000 == 0 or a == s2[-1])
             lines.append("")
-            lines.append(f"{orel} (families {c2.get('families', 'v1')}, learning rate {c2['lr']} constant to step "
-                         f"{c2.get('lr_decay_from', c2['steps'])}): {pts}.")
+            # the config is the run's latest: its schedule says nothing of the phases before a restart
+            schedule = (f"cosine from step {c2.get('lr_decay_from', 0)} to {c2['steps']}"
+                        if c2.get("lr_schedule") == "cosine" else "constant")
+            lines.append(f"{orel} (families {c2.get('families', 'v1')}; its config.toml's schedule now: learning rate "
+                         f"{c2['lr']}, {schedule}; the phases before are in its config's comments): {pts}.")
     text = "\n".join(lines)
     print(text)
     write_section(ROOT / "BENCHMARKS.md", "learning-curve", text)
