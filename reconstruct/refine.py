@@ -13,8 +13,9 @@ and setup match the rectified photo, as a MAP estimate:
   online renderer's own error against the exact one (1.5 to 8 %, BENCHMARKS.md) is what limits
   the match, more than sensor noise.
 - **Prior.** The network's maps: ``((e - e_net) / prior_sigma)^2`` per encoded channel (the
-  encoding of the RMSE figures; one width per map, from what one image determines: loose for the
-  diffuse albedo, tight for the specular albedo, which changes the image least), and
+  encoding of the RMSE figures; one width per map, :data:`PRIOR_SIGMA`: tight for the albedos,
+  which a loose width let the fit trade against roughness and lighting, looser for the normal and
+  the roughness), and
   ``((gain - 1) / gain_sigma)^2`` per channel. The gains are solved in closed form at every step
   (weighted least squares with that prior as a ridge: variable projection), the maps by Adam.
 - **Coherence.** The correction ``e - e_net`` is smooth: ``smoothness`` times a Charbonnier total
@@ -76,7 +77,10 @@ TIME_LIMIT_S = 30.0
 # (BENCHMARKS.md, refine), in 650 MiB against the tiles' 190 MiB; its memory grows with the pixels
 WHOLE_MAX_PIXELS = 1024 * 1024
 LR = 0.05  # Adam's rate on the slopes and logits
-PRIOR_SIGMA = (0.05, 0.3, 0.1, 0.03)  # per encoded channel of normal, diffuse, roughness, specular
+# per encoded channel of normal, diffuse, roughness, specular: chosen on the tuning materials
+# (bench_refine --part study and limits), where (0.05, 0.3, 0.1, 0.03), loose on the diffuse albedo,
+# matched the photo 3x closer but made the maps 1.04 to 1.06x worse; these leave them 0.99 to 1.00x
+PRIOR_SIGMA = (0.045, 0.03, 0.08, 0.03)
 IMAGE_SIGMA = 0.05  # relative: the online renderer's own error against the exact one
 SMOOTHNESS = 1.0
 GAIN_SIGMA = 0.3  # the exposure and white balance of a real capture are that uncertain
