@@ -46,8 +46,10 @@ What it cannot do (BENCHMARKS.md, refine, the study): lower the average map RMSE
 value per pixel sees 7 to 24 % of the network's error (the row space of the pixel's Jacobian), and
 the renderer's response to the rest is far from linear; every prior width, noise level, smoothness,
 set of free maps and low-resolution correction tried on tuning materials stayed between 0.99 and
-1.14 times the network's average map RMSE, and the widths nearest 0.99 fitted the photo 2.5 to 3.6
-times less closely than the shipped ones.
+1.14 times the network's average map RMSE. The widths nearest 0.99 (today's :data:`PRIOR_SIGMA`)
+fit the photo 2.5 to 3.6 times less closely than looser ones, which made the maps worse. Against
+LTC-rendered photos, where its renderer is exact, it does no better (``bench_refine --part
+limits``), nor does adapting the network's own weights to the photo.
 """
 
 from __future__ import annotations
