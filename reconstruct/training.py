@@ -148,6 +148,9 @@ class Trainer:
         self.pattern_module = (PatternParameter(config.pattern_size, config.pattern_parametrization,
                                                 config.pattern_grid, config.pattern_start).to(self.device)
                                if self.learned else None)
+        self.pattern_trained = self.learned and config.pattern_lr > 0
+        if self.learned and not self.pattern_trained:  # held: no gradient is computed for it, none applied
+            self.pattern_module.logits.requires_grad_(False)
         if config.pattern.startswith("picked:"):
             self.fixed = patterns.read_pattern(config.pattern.split(":", 1)[1], config.pattern_size)
         elif not self.learned:
@@ -159,7 +162,8 @@ class Trainer:
             ids = [self.device.index] if self.device.type == "cuda" else None
             self.net_ddp = DDP(self.net, device_ids=ids)
             self.critic_ddp = DDP(self.critic, device_ids=ids) if self.critic else None
-            self.pattern_ddp = DDP(self.pattern_module, device_ids=ids) if self.learned else None
+            # DDP refuses a module with nothing to train: a held pattern stays unwrapped
+            self.pattern_ddp = DDP(self.pattern_module, device_ids=ids) if self.pattern_trained else self.pattern_module
         self.net_train = torch.compile(self.net_ddp) if config.compile else self.net_ddp
         # the weights validated and exported with `ema` > 0 (average_weights)
         self.ema_net = copy.deepcopy(self.net).requires_grad_(False) if config.ema else None
@@ -307,7 +311,7 @@ class Trainer:
                 p.requires_grad_(True)
         self.opt_net.step()
         self.average_weights()
-        if self.opt_pattern and self.config.pattern_lr > 0:  # 0: held (Adam at rate 0 would still move its moments)
+        if self.opt_pattern:  # a held pattern has no gradient: Adam leaves it and its moments as they are
             self.opt_pattern.step()
         t4 = time.perf_counter()
         staged_network = self.staging.seconds - staged  # the gradients' way back, and the rendering loss's

@@ -51,6 +51,7 @@ def test_pattern_lr_zero_holds_the_resumed_pattern_while_the_network_learns(tmp_
     held = training.train(tiny_config(tmp_path, 4, pattern_lr=0.0), resume=True)
     assert held.step == 4
     assert torch.equal(held.current_pattern(), pattern)
+    assert not held.pattern_module.logits.requires_grad  # no gradient is computed for a held pattern
     assert torch.equal(load_model(tmp_path / "model.pt").pattern, pattern)
     assert any(not torch.equal(a, b.detach()) for a, b in zip(weights, held.net.parameters(), strict=True))
     with pytest.raises(InputError, match="pattern_lr"):
