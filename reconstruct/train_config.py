@@ -70,6 +70,11 @@ class TrainConfig:
     render_loss_weight: float = 0.0  # > 0: add the rendering loss under the capture pattern (losses.py)
     critic: bool = True
     noise: float = 0.01  # sensor noise, relative standard deviation of the input image
+    # > 0: this share of each batch's samples are drawn from `exact_pool` (svbrdf-exact-pool's
+    # folder: training materials with exact renders under this run's held pattern) instead of
+    # being rendered online (reconstruct/exact_pool.py)
+    exact_fraction: float = 0.0
+    exact_pool: str = ""
     perturb: bool = False  # capture-perturbation augmentation (paper Fig. 5)
     perturb_shift: float = 0.02  # std of the screen shift, fraction of l
     perturb_tilt: float = 0.02  # std of the screen tilt, radians
@@ -109,6 +114,17 @@ class TrainConfig:
                      "perturb_intensity"):
             if not getattr(self, name) >= 0:
                 raise InputError(f"config: {name} must be >= 0, got {getattr(self, name)!r}")
+        if not 0 <= self.exact_fraction <= 1:
+            raise InputError(f"config: exact_fraction must be in [0, 1], got {self.exact_fraction!r}")
+        if self.exact_fraction:
+            if not self.exact_pool:
+                raise InputError("config: exact_fraction needs exact_pool, the folder svbrdf-exact-pool made")
+            if self.pattern == "point" or (self.pattern == "learned" and self.pattern_lr > 0):
+                raise InputError("config: exact_fraction needs a screen pattern that does not change (pattern_lr = 0 "
+                                 "for a learned one): the pool's exact renders are under one pattern")
+            if self.perturb:
+                raise InputError("config: exact_fraction does not take perturb (the pool is rendered under the "
+                                 "nominal setup)")
         _check_choice("pattern_parametrization", self.pattern_parametrization, patterns.PATTERN_PARAMETRIZATIONS)
         _check_choice("pattern_start", self.pattern_start, patterns.PATTERN_STARTS)
         if not 0 <= self.pattern_grid <= self.pattern_size:

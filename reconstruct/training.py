@@ -24,6 +24,15 @@ render (:mod:`reconstruct.crops`); its channel attention pools over ``N x N`` bo
 (``attention_window``), so that on a whole sample at validation and test it sees the statistics it
 trained on.
 
+Exact renders (``exact_fraction = F``, ``exact_pool = "FOLDER"``; off by default): the first
+``round(F * batch)`` samples of each batch are training materials of a pool ``svbrdf-exact-pool``
+made, with their *exact* renders under this run's pattern (:mod:`reconstruct.exact_pool`), instead
+of being rendered online; which ones is a pure function of (seed, step, rank, the pool's size), so a
+resume against the same pool repeats the run. The pool is loaded at the first step (after a
+resume's pattern is in place) and refused if it was made under another pattern, setup, size or
+generator mix; the pattern must not change (``pattern_lr = 0`` or a fixed pattern), nor the setup
+(no ``perturb``). The noise and the losses treat pooled samples as any other.
+
 Devices: ``device = "auto" | "cpu" | "cuda" | "cuda:N"`` places the network, the critic, the
 losses and the pattern's logits (``auto``: CUDA where available, else the CPU; under torchrun plain
 ``cuda`` is the rank's ``LOCAL_RANK`` GPU). The materials are made on the host and the OpenCL
@@ -75,6 +84,7 @@ from svbrdf_base.fileio import output_folder
 from . import losses, patterns, procedural
 from .crops import crop_positions, crop_windows, take_crops
 from .data_loading import BatchLoader, BatchSpec, batch_materials, batch_seeds
+from .exact_pool import load_pool, pool_indices
 from .metrics import map_rmse
 from .model import CHECKPOINT_FORMAT, ReconstructionModel, safe_load, safe_save
 from .network import PatchCritic, SVBRDFNet
@@ -178,6 +188,7 @@ class Trainer:
         self.step = 0
         self.timing = {"data": 0.0, "render": 0.0, "staging": 0.0, "network": 0.0, "critic": 0.0}
         self.val_images = None
+        self.exact_pool = None  # exact_pool.ExactPool, loaded by the first step (after a resume's pattern)
 
     # ----------------------------------------------------------------- pieces
     def pattern(self) -> torch.Tensor:
@@ -244,6 +255,16 @@ class Trainer:
         noise = torch.randn(image.shape, generator=g).to(image.device)  # drawn on the host on either renderer
         return (image * (1 + self.config.noise * noise)).clamp_min(0)
 
+    def pool_indices(self, step: int, batch: int) -> torch.Tensor:
+        """The exact pool's materials that stand for the first samples of ``step``'s batch (none
+        without ``exact_fraction``)."""
+        c = self.config
+        if not c.exact_fraction:
+            return torch.zeros(0, dtype=torch.long)
+        if self.exact_pool is None:
+            self.exact_pool = load_pool(c.exact_pool, self.current_pattern(), self.setup, c.size, c.families)
+        return pool_indices(c.seed, step, self.rank, batch, c.exact_fraction, len(self.exact_pool))
+
     def set_learning_rates(self, step: int) -> None:
         factor = lr_factor(self.config, step)
         for opt, base in ((self.opt_net, self.config.lr), (self.opt_pattern, self.config.pattern_lr),
@@ -262,9 +283,18 @@ class Trainer:
         staged = self.staging.seconds
         pattern = self.pattern()
         # the oracle renders on the device, so its maps cross first; the OpenCL op renders host maps
+        pooled = self.pool_indices(step, len(host_maps))
+        n_pool = len(pooled)
+        if n_pool:  # the batch's first samples: pool materials with their exact renders
+            host_maps = torch.cat([self.exact_pool.maps[pooled], host_maps[n_pool:]])
         maps = self.staging.to_device(host_maps) if self.oracle else None
+        rendered = (self.render((host_maps if maps is None else maps)[n_pool:], pattern, self.step_setup(step))
+                    if n_pool < len(host_maps) else None)
+        if n_pool:
+            exact = self.exact_pool.images[pooled]
+            rendered = exact if rendered is None else torch.cat([exact.to(rendered.device), rendered])
         # noise where the image is made, so that it crosses to the device once at most
-        image = self.add_noise(self.render(host_maps if maps is None else maps, pattern, self.step_setup(step)), step)
+        image = self.add_noise(rendered, step)
         positions = None
         if c.crop:  # whole renders, then one window of each (reconstruct/crops.py)
             windows = crop_windows(c.seed, step, self.rank, len(host_maps), c.size, c.crop)

@@ -1,0 +1,142 @@
+"""A pool of training materials with *exact* renders under a held pattern (``svbrdf-exact-pool``),
+for ``svbrdf-train``'s ``exact_pool`` / ``exact_fraction``.
+
+Why: the network trains on the online (LTC) renderer's images and meets photos, or the exact
+renderer's images, at test. The two differ by about 2 % (relative RMSE, BENCHMARKS.md), mostly at
+low spatial frequency and in a way that depends on the material (random smooth gain fields of 3 %
+leave the shipped model's maps unchanged; the exact-over-LTC ratio, low-passed, costs it 0.015 of
+the 0.021 by which exact inputs score worse than LTC ones). A network that sees some exact renders
+in training learns the real renderer's response, not the approximation's. An exact render costs
+5 to 80 s here, so they are made once, into a pool that training draws from.
+
+Layout of a pool directory:
+
+- ``capture.pt``: ``{"pattern": [3, Hp, Wp] float32, "setup": CaptureSetup.to_dict(), "size": N,
+  "families": str, "supersample_max": int}``, written by the first :func:`extend_pool` and checked
+  by every later one and by :func:`load_pool` (a pool made under another pattern, setup, size or
+  generator mix is refused, never mixed);
+- ``exact_<seed>.pt``: one material, ``{"seed": int, "maps": [10, N, N] float32, "image": [3, N, N]
+  float32}``; the maps are stored, not regenerated, so that a later change of the generator can
+  never pair an image with other maps.
+
+Renders use the exact renderer's automatic supersampling clamped at :data:`SUPERSAMPLE_MAX`
+(the midpoint rule's error falls as 1/SS^2: at r = 0.05, SS = 2 is 0.24 % off SS = 5, a tenth of
+the LTC renderer's error, at a fifth of the time). Seeds are training seeds
+(``procedural.train_seed``); :data:`DEFAULT_SEED_START` keeps them apart from the benchmarks'
+tuning materials.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from ltcrender.exact import auto_supersample, render_exact
+from ltcrender.geometry import CaptureSetup
+from svbrdf_base.errors import InputError
+
+from . import procedural
+
+SUPERSAMPLE_MAX = 2
+DEFAULT_SEED_START = 700_000_000  # training range; bench_refine's tuning materials start at 500_000_000
+CAPTURE_FILE = "capture.pt"
+PATTERN_TOLERANCE = 1e-6  # a pool's pattern against a run's: the same logits through the same sigmoid
+
+
+@dataclass
+class ExactPool:
+    """A loaded pool: ``maps [N, 10, S, S]``, ``images [N, 3, S, S]`` (float32) and their seeds, in
+    increasing seed order."""
+
+    seeds: list[int]
+    maps: torch.Tensor
+    images: torch.Tensor
+
+    def __len__(self) -> int:
+        return len(self.seeds)
+
+
+def _capture(pattern: torch.Tensor, setup: CaptureSetup, size: int, families: str) -> dict:
+    return {"pattern": pattern.detach().float().cpu().contiguous(), "setup": setup.to_dict(), "size": int(size),
+            "families": str(families), "supersample_max": SUPERSAMPLE_MAX}
+
+
+def _check_capture(directory: Path, want: dict) -> None:
+    """InputError unless the pool's ``capture.pt`` is the capture ``want`` describes."""
+    have = torch.load(directory / CAPTURE_FILE, weights_only=True)
+    for key in ("setup", "size", "families"):
+        if have[key] != want[key]:
+            raise InputError(f"exact pool {directory}: made with {key} {have[key]!r}, not {want[key]!r}")
+    if have["pattern"].shape != want["pattern"].shape or \
+            float((have["pattern"] - want["pattern"]).abs().max()) > PATTERN_TOLERANCE:
+        raise InputError(f"exact pool {directory}: made under another pattern (make a new pool for this one)")
+
+
+def material_path(directory: Path, seed: int) -> Path:
+    return Path(directory) / f"exact_{int(seed):010d}.pt"
+
+
+def render_material(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
+    """The exact render ``[1, 3, S, S]`` of ``maps [1, 10, S, S]``, supersampling clamped at
+    :data:`SUPERSAMPLE_MAX`."""
+    ss = min(auto_supersample(maps, pattern.shape, setup), SUPERSAMPLE_MAX)
+    return render_exact(maps, pattern.detach().float(), setup, supersample=ss).float()
+
+
+def extend_pool(directory: str | Path, pattern: torch.Tensor, setup: CaptureSetup, seeds: Sequence[int],
+                size: int, families: str, progress: Callable[[int, int, int, float], None] | None = None) -> int:
+    """Add the materials of ``seeds`` that ``directory`` lacks (rendered in seed order, each file
+    written whole, so an interrupted run resumes where it stopped); returns how many were made.
+    ``progress(done, total, seed, seconds)`` after each."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    want = _capture(pattern, setup, size, families)
+    if (directory / CAPTURE_FILE).exists():
+        _check_capture(directory, want)
+    else:
+        _atomic_save(want, directory / CAPTURE_FILE)
+    todo = [int(s) for s in seeds if not material_path(directory, s).exists()]
+    for k, seed in enumerate(todo):
+        procedural.train_seed(seed)  # a held-out seed is refused
+        start = time.perf_counter()
+        maps = procedural.generate(seed, size, families)[None].contiguous()
+        image = render_material(maps, pattern, setup)
+        _atomic_save({"seed": seed, "maps": maps[0], "image": image[0]}, material_path(directory, seed))
+        if progress is not None:
+            progress(k + 1, len(todo), seed, time.perf_counter() - start)
+    return len(todo)
+
+
+def _atomic_save(obj: dict, path: Path) -> None:
+    tmp = path.with_name(path.name + f".tmp-{os.getpid()}")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def load_pool(directory: str | Path, pattern: torch.Tensor, setup: CaptureSetup, size: int,
+              families: str) -> ExactPool:
+    """Every material of the pool at ``directory``, checked against the run's capture (InputError
+    for a missing or empty pool, or one made under another pattern, setup, size or mix)."""
+    directory = Path(directory)
+    if not (directory / CAPTURE_FILE).exists():
+        raise InputError(f"exact pool {directory}: not found (make it with svbrdf-exact-pool)")
+    _check_capture(directory, _capture(pattern, setup, size, families))
+    files = sorted(directory.glob("exact_*.pt"))
+    if not files:
+        raise InputError(f"exact pool {directory}: holds no materials yet")
+    entries = [torch.load(f, weights_only=True) for f in files]
+    return ExactPool([int(e["seed"]) for e in entries], torch.stack([e["maps"] for e in entries]),
+                     torch.stack([e["image"] for e in entries]))
+
+
+def pool_indices(seed: int, step: int, rank: int, batch: int, fraction: float, pool_size: int) -> torch.Tensor:
+    """Which pool materials replace a batch's first samples at ``step``: ``round(fraction * batch)``
+    indices into the pool, a pure function of (seed, step, rank, the pool's size)."""
+    count = round(fraction * batch)
+    g = torch.Generator().manual_seed(hash((seed, step, rank, 13)) & 0x7FFFFFFF)
+    return torch.randint(pool_size, (count,), generator=g)

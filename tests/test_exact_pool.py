@@ -1,0 +1,117 @@
+"""The exact-render pool (reconstruct/exact_pool.py, svbrdf-exact-pool) and training on it."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tiny_training import tiny_config
+
+from cli import exact_pool as exact_pool_cli
+from ltcrender import render
+from ltcrender.exact import render_exact
+from ltcrender.geometry import CaptureSetup
+from reconstruct import exact_pool, procedural, training
+from svbrdf_base.errors import InputError
+
+SIZE, SEEDS = 8, [700_000_000, 700_000_001, 700_000_002]
+
+
+def small_pattern(seed: int = 0) -> torch.Tensor:
+    # texels of the shipped pattern's order of size (1/64 of the screen; it has 1/256), where the
+    # pool's supersampling clamp costs a small fraction of the LTC renderer's error
+    return torch.rand(3, 64, 64, generator=torch.Generator().manual_seed(seed))
+
+
+def relative_rmse(a: torch.Tensor, b: torch.Tensor) -> float:
+    return float((a - b).pow(2).mean().sqrt() / b.pow(2).mean().sqrt())
+
+
+def test_the_pool_holds_each_materials_exact_render_and_resumes_where_it_stopped(tmp_path):
+    pattern, setup = small_pattern(), CaptureSetup()
+    seen = []
+    made = exact_pool.extend_pool(tmp_path, pattern, setup, SEEDS[:2], SIZE, "v2",
+                                  lambda done, total, seed, s: seen.append((done, total, seed)))
+    assert made == 2 and seen == [(1, 2, SEEDS[0]), (2, 2, SEEDS[1])]
+    assert exact_pool.extend_pool(tmp_path, pattern, setup, SEEDS, SIZE, "v2") == 1  # only the missing one
+    pool = exact_pool.load_pool(tmp_path, pattern, setup, SIZE, "v2")
+    assert pool.seeds == SEEDS and pool.maps.shape == (3, 10, SIZE, SIZE) and pool.images.shape == (3, 3, SIZE, SIZE)
+    for k, seed in enumerate(SEEDS):
+        maps = procedural.generate(seed, SIZE, "v2")
+        assert torch.equal(pool.maps[k], maps)
+        # the exact renderer at a finer supersampling than the pool's clamp: the same image to the
+        # midpoint rule's error (relative RMSE), unlike the online renderer's approximation
+        fine = render_exact(maps[None], pattern, setup, supersample=8)[0]
+        assert relative_rmse(pool.images[k], fine) < 1e-3
+    assert relative_rmse(render(pool.maps, pattern, setup), pool.images) > 3e-3
+
+
+def test_a_pool_is_never_mixed_with_another_capture(tmp_path):
+    pattern, setup = small_pattern(), CaptureSetup()
+    exact_pool.extend_pool(tmp_path, pattern, setup, SEEDS[:1], SIZE, "v2")
+    with pytest.raises(InputError, match="another pattern"):
+        exact_pool.load_pool(tmp_path, small_pattern(1), setup, SIZE, "v2")
+    with pytest.raises(InputError, match="another pattern"):
+        exact_pool.extend_pool(tmp_path, small_pattern(1), setup, SEEDS[1:2], SIZE, "v2")
+    with pytest.raises(InputError, match="size"):
+        exact_pool.load_pool(tmp_path, pattern, setup, 16, "v2")
+    with pytest.raises(InputError, match="families"):
+        exact_pool.load_pool(tmp_path, pattern, setup, SIZE, "v1")
+    with pytest.raises(InputError, match="setup"):
+        exact_pool.load_pool(tmp_path, pattern, CaptureSetup(h=0.9), SIZE, "v2")
+    with pytest.raises(InputError, match="not found"):
+        exact_pool.load_pool(tmp_path / "none", pattern, setup, SIZE, "v2")
+    with pytest.raises(ValueError, match="train index"):  # a held-out seed is never rendered into a pool
+        exact_pool.extend_pool(tmp_path, pattern, setup, procedural.test_seeds(1), SIZE, "v2")
+
+
+def test_pool_indices_are_a_pure_function_of_seed_step_and_rank():
+    a = exact_pool.pool_indices(0, 5, 0, 8, 0.5, 100)
+    assert len(a) == 4 and int(a.max()) < 100
+    assert torch.equal(a, exact_pool.pool_indices(0, 5, 0, 8, 0.5, 100))
+    assert not torch.equal(a, exact_pool.pool_indices(0, 6, 0, 8, 0.5, 100))
+    assert len(exact_pool.pool_indices(0, 5, 0, 8, 0.0, 100)) == 0
+
+
+def test_training_takes_a_share_of_each_batch_from_the_pool(tmp_path):
+    config = tiny_config(tmp_path / "run", 2, pattern="constant", noise=0.0, exact_fraction=0.5,
+                         exact_pool=str(tmp_path / "pool"), families="v2")
+    trainer = training.Trainer(config)
+    exact_pool.extend_pool(tmp_path / "pool", trainer.current_pattern(), trainer.setup, SEEDS, 16, "v2")
+    inputs = []
+    forward = trainer.net_train
+    trainer.net_train = lambda image, positions=None: (inputs.append(image.detach().clone()),
+                                                       forward(image, positions))[1]
+    trainer.train_step()
+    picked = exact_pool.pool_indices(config.seed, 0, 0, 2, 0.5, 3)
+    assert len(picked) == 1
+    pool = trainer.exact_pool
+    torch.testing.assert_close(inputs[0][:1], pool.images[picked], rtol=0, atol=0)
+    # the other sample is the online render of the step's own material
+    own = trainer.batches.materials(0)[1:]
+    torch.testing.assert_close(inputs[0][1:], render(own, trainer.current_pattern(), trainer.setup))
+    trainer.close()
+
+
+def test_exact_fraction_refuses_a_changing_pattern_or_a_missing_pool(tmp_path):
+    with pytest.raises(InputError, match="exact_pool"):
+        tiny_config(tmp_path, 1, exact_fraction=0.5, pattern="constant")
+    with pytest.raises(InputError, match="pattern_lr = 0"):
+        tiny_config(tmp_path, 1, exact_fraction=0.5, exact_pool="p")  # a learned pattern that trains
+    with pytest.raises(InputError, match="perturb"):
+        tiny_config(tmp_path, 1, exact_fraction=0.5, exact_pool="p", pattern="constant", perturb=True)
+    with pytest.raises(InputError, match="exact_fraction"):
+        tiny_config(tmp_path, 1, exact_fraction=1.5, exact_pool="p", pattern="constant")
+    trainer = training.Trainer(tiny_config(tmp_path, 1, exact_fraction=0.5, exact_pool=str(tmp_path / "none"),
+                                           pattern="learned", pattern_lr=0.0))
+    with pytest.raises(InputError, match="not found"):
+        trainer.train_step()
+
+
+def test_the_command_refuses_bad_input_with_one_line(tmp_path, capsys):
+    assert exact_pool_cli.main(["--out", str(tmp_path), "--count", "1", "--families", "v9"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "families" in err[0]
+    last = str(procedural.TRAIN_SEED_LIMIT - 2)
+    assert exact_pool_cli.main(["--out", str(tmp_path), "--count", "5", "--start", last]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "training range" in err[0]
