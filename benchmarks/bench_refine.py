@@ -37,7 +37,9 @@ Two more parts, each its own block inside the section (``--part``; ``main`` is t
   size: the online renderer's own error (the same refinement against LTC-rendered photos, where
   its renderer is exact) and the want of a learned prior (the refinement in the network's weight
   space, test-time adaptation as in Gao et al. 2019's deep inverse rendering, with the per-pixel
-  refinement's data and prior terms);
+  refinement's data and prior terms) or of a shared-material prior (k-means regions of the
+  network's maps sharing one roughness correction, :func:`region_refine`), the last also on
+  ``--count`` held-out materials and the outside set, since it was chosen on the tuning materials;
 - ``study``: why the maps do not get better, on *tuning* materials (training-range seeds
   ``TUNING_SEED_START + k``, none of the benchmark's, never the outside set), at 64 x 64
   (``--study-size``) with exact inputs: a linearised analysis at the network's maps (how much of each map's error the
@@ -580,6 +582,92 @@ def adapt_network(model, photo: torch.Tensor, which: str, lr: float, steps: int 
         return maps_now()
 
 
+REGION_CLUSTERS = 4  # k-means clusters of the network's maps that share a roughness correction
+REGION_TEMPERATURE = 0.05  # soft membership: softmax(-d^2 / T^2) over the clusters, d in encoded units
+REGION_SIGMA = 0.15  # prior width of a cluster's roughness correction (encoded units, per pixel it covers)
+KMEANS_ITERATIONS = 30
+REGION_LABEL = f"roughness shared per region ({REGION_CLUSTERS} k-means clusters of the network's maps)"
+
+
+def region_weights(net: torch.Tensor, clusters: int = REGION_CLUSTERS,
+                   temperature: float = REGION_TEMPERATURE) -> torch.Tensor:
+    """``[B, K, H, W]`` soft memberships of each pixel in ``clusters`` k-means clusters of the
+    network's encoded diffuse, roughness and specular (seeded, so repeatable)."""
+    from reconstruct.identifiability import encoded_parts
+
+    enc = encoded_parts(net)
+    feat = torch.cat([enc["diffuse"], enc["roughness"], enc["specular"]], 1)
+    b, c, h, w = feat.shape
+    out = []
+    for one in feat:
+        x = one.reshape(c, -1).T
+        centres = x[torch.randperm(len(x), generator=torch.Generator().manual_seed(0))[:clusters]].clone()
+        for _ in range(KMEANS_ITERATIONS):
+            nearest = torch.cdist(x, centres).argmin(1)
+            for k in range(clusters):
+                if (nearest == k).any():
+                    centres[k] = x[nearest == k].mean(0)
+        weights = torch.softmax(-torch.cdist(x, centres) ** 2 / temperature ** 2, 1)
+        out.append(weights.T.reshape(clusters, h, w))
+    return torch.stack(out)
+
+
+def region_refine(model, net: torch.Tensor, photo: torch.Tensor, steps: int = 200) -> torch.Tensor:
+    """The classic shared-material prior (Lensch et al. 2003's basis BRDFs, in the small): the
+    network's maps clustered (:func:`region_weights`), each cluster's roughness moved by one shared
+    logit offset (so that every pixel of a region pools its evidence on it), normals, diffuse and
+    specular per pixel under the shipped widths and coherence; Adam, half-cosine rate, free gains."""
+    from reconstruct.identifiability import NOISE_RELATIVE, MapParameters, encoded_parts, noise_sigma
+    from reconstruct.refine import (
+        ADAM_EPS,
+        GAIN_SIGMA,
+        IMAGE_SIGMA,
+        LR,
+        PRIOR_SIGMA,
+        SMOOTHNESS,
+        _apply_gains,
+        _best_gains,
+        _charbonnier_tv,
+    )
+
+    weights = region_weights(net)
+    params = MapParameters(net, MAPS)
+    base = params.pixel.detach().clone()
+    rough = params.layout["roughness"]
+    per_pixel = torch.ones(1, base.shape[1], 1, 1)
+    per_pixel[:, rough] = 0
+    delta = torch.zeros_like(base, requires_grad=True)
+    shift = torch.zeros(len(net), weights.shape[1], requires_grad=True)
+    prior = {k: v.detach() for k, v in encoded_parts(net).items()}
+    widths = dict(zip(MAPS, PRIOR_SIGMA, strict=True))
+    sigma = noise_sigma(photo) * (IMAGE_SIGMA / NOISE_RELATIVE)
+    adam = torch.optim.Adam([delta, shift], lr=LR, eps=ADAM_EPS)
+
+    def maps_now() -> torch.Tensor:
+        pixel = base + delta * per_pixel
+        offset = torch.zeros_like(pixel)
+        offset[:, rough] = torch.einsum("bkhw,bk->bhw", weights, shift)[:, None]
+        return params.maps(pixel + offset)
+
+    pixel_maps = ("normal", "diffuse", "specular")
+    for step in range(steps):
+        for group in adam.param_groups:
+            group["lr"] = LR * 0.5 * (1 + math.cos(math.pi * step / steps))
+        maps = maps_now()
+        image = render(maps, model.pattern, model.setup)
+        image = _apply_gains(image, _best_gains(image.detach(), photo, 1 / sigma ** 2, GAIN_SIGMA))
+        enc = encoded_parts(maps)
+        moved = [(enc[m] - prior[m]) / widths[m] for m in pixel_maps]
+        loss = ((((image - photo) / sigma) ** 2).sum() + sum((d ** 2).sum() for d in moved)
+                + (((enc["roughness"] - prior["roughness"]) / REGION_SIGMA) ** 2).sum()
+                + SMOOTHNESS * sum(_charbonnier_tv(d).sum() for d in moved))
+        adam.zero_grad()
+        loss.backward()
+        adam.step()
+    with torch.no_grad():
+        return maps_now()
+
+
 def limits_part(args, model, header: list[str]) -> str:
     """The renderer's error and a learned prior as causes (module docstring)."""
     import bench_model
@@ -630,6 +718,8 @@ def limits_part(args, model, header: list[str]) -> str:
             start = time.perf_counter()
             result = refine(net, photo, model.pattern, model.setup, options)
             row(kind, label, result.svbrdf, photo, net_rmse, time.perf_counter() - start, result.gains)
+        start = time.perf_counter()
+        row(kind, REGION_LABEL, region_refine(model, net, photo), photo, net_rmse, time.perf_counter() - start)
         linear = dict(linear_study(net, truth, photo, model))
         for source in ("linearised image", "actual residual"):
             wiener = linear[f"linear update, the error's covariance (Wiener), {source}"]
@@ -645,6 +735,29 @@ def limits_part(args, model, header: list[str]) -> str:
             maps = torch.cat([adapt_network(model, photo[k:k + 1], which, lr) for k in range(len(seeds))])
             row(kind, f"network adapted, {label} (lr {lr:g}, {ADAPT_STEPS} steps)", maps, photo, net_rmse,
                 time.perf_counter() - start)
+    # the shared-region prior, chosen on the tuning materials, on the benchmark's sets
+    from reconstruct.outside_set import outside_materials as outside
+
+    lines += ["", f"The shared-region prior ({REGION_LABEL}) beside the per-pixel refinement on the benchmark's sets "
+              "(exact inputs, free gains; average map RMSE, x the network's):", "",
+              "| set | network | per-pixel refinement | shared roughness per region | roughness: net, per-pixel, "
+              "regions |", "|---|---|---|---|---|"]
+    held = procedural.test_seeds(args.count)
+    for set_name, names, maps in ((f"held-out ({args.count})", held, torch.stack([procedural.generate(k, size)
+                                                                                   for k in held])),
+                                  ("outside set", *outside(size))):
+        photo = bench_model.exact_renders(maps, names, model.pattern, model.setup, model.pattern_kind, args.cache)[0]
+        with torch.no_grad():
+            net = torch.cat([predict_maps(model, photo[k:k + 1]) for k in range(len(maps))])
+        base = map_rmse(net, maps)
+        pixel = map_rmse(refine(net, photo, model.pattern, model.setup, RefineOptions(time_limit=None)).svbrdf, maps)
+        region = map_rmse(torch.cat([region_refine(model, net[k:k + 1], photo[k:k + 1]) for k in range(len(maps))]),
+                          maps)
+        summary[f"{set_name}: regions"] = region["average"] / base["average"]
+        lines.append(f"| {set_name} | {base['average']:.4f} | {pixel['average']:.4f} "
+                     f"({pixel['average'] / base['average']:.3f}x) | {region['average']:.4f} "
+                     f"({region['average'] / base['average']:.3f}x) | {base['roughness']:.4f}, "
+                     f"{pixel['roughness']:.4f}, {region['roughness']:.4f} |")
     adapted = {k: v for k, v in summary.items() if "adapted" in k}
     best = min(adapted, key=adapted.get)
     lines += ["", f"In short: against LTC-rendered photos, where the refinement's renderer is exact, the per-pixel "
@@ -656,7 +769,10 @@ def limits_part(args, model, header: list[str]) -> str:
               "from the linearised image: the online renderer's error is not what stops the maps; the renderer's "
               "response to an error of the network's size is. Adapting the network itself to the photo, so that every "
               f"correction is one the network can express, is worse still: {min(adapted.values()):.3f}x at best "
-              f"({best.split(': ', 1)[1]}) to {max(adapted.values()):.3f}x.", "", load_line("at end")]
+              f"({best.split(': ', 1)[1]}) to {max(adapted.values()):.3f}x. Pooling a region's evidence on its "
+              f"roughness gives {summary['exact: ' + REGION_LABEL]:.3f}x on the tuning materials and "
+              f"{summary[f'held-out ({args.count}): regions']:.3f}x / {summary['outside set: regions']:.3f}x on the "
+              "held-out and outside sets.", "", load_line("at end")]
     return "\n".join(lines)
 
 
