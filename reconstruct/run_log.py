@@ -66,14 +66,21 @@ class RunLog:
     """The run's logs in ``out``; made by rank 0 once the checkpoint, if any, has loaded.
 
     ``config.toml`` is written on creation; ``log.csv`` and ``validation.csv`` start with their
-    header, or on ``resume`` keep their rows up to ``step`` (the checkpoint's).
+    header, or on ``resume`` keep their rows up to ``step`` (the checkpoint's); so does
+    ``validation_exact.csv`` (``val_exact``), made by its first row.
     """
 
     def __init__(self, out: str | os.PathLike, config_toml: str, step: int = 0, resume: bool = False,
                  tensorboard: bool = True) -> None:
         self.out = Path(out)
         self.log_path, self.val_path = self.out / "log.csv", self.out / "validation.csv"
+        self.val_exact_path = self.out / "validation_exact.csv"
         write_text(self.out / "config.toml", config_toml)
+        if self.val_exact_path.exists():
+            if resume:
+                truncate_csv(self.val_exact_path, step)
+            else:
+                self.val_exact_path.unlink()
         for path, fields in ((self.log_path, CSV_FIELDS), (self.val_path, VALIDATION_FIELDS)):
             if resume:
                 truncate_csv(path, step)
@@ -107,6 +114,15 @@ class RunLog:
         if self.writer is not None:
             for k, v in rmse.items():
                 self.writer.add_scalar(f"validation/rmse_{k}", v, step)
+
+    def validation_exact(self, step: int, rmse: Mapping[str, float]) -> None:
+        """A row of validation_exact.csv (the validation materials' exact renders as inputs)."""
+        if not self.val_exact_path.exists():
+            write_text(self.val_exact_path, csv_line(VALIDATION_FIELDS))
+        append_line(self.val_exact_path, csv_line([step] + [f"{rmse[k]:.5f}" for k in VALIDATION_FIELDS[1:]]))
+        if self.writer is not None:
+            for k, v in rmse.items():
+                self.writer.add_scalar(f"validation_exact/rmse_{k}", v, step)
 
     def images(self, step: int, pattern: torch.Tensor, validation_input: torch.Tensor | None) -> None:
         """TensorBoard: the pattern and the first validation input, sRGB-encoded."""

@@ -75,6 +75,9 @@ class TrainConfig:
     # being rendered online (reconstruct/exact_pool.py)
     exact_fraction: float = 0.0
     exact_pool: str = ""
+    # also validate on the validation materials' exact renders (made once into the run folder's
+    # validation_exact_inputs.pt; the pattern must not change): validation_exact.csv
+    val_exact: bool = False
     perturb: bool = False  # capture-perturbation augmentation (paper Fig. 5)
     perturb_shift: float = 0.02  # std of the screen shift, fraction of l
     perturb_tilt: float = 0.02  # std of the screen tilt, radians
@@ -125,6 +128,9 @@ class TrainConfig:
             if self.perturb:
                 raise InputError("config: exact_fraction does not take perturb (the pool is rendered under the "
                                  "nominal setup)")
+        if self.val_exact and (self.pattern == "point" or (self.pattern == "learned" and self.pattern_lr > 0)):
+            raise InputError("config: val_exact needs a screen pattern that does not change (pattern_lr = 0 for a "
+                             "learned one): the exact validation inputs are rendered once")
         _check_choice("pattern_parametrization", self.pattern_parametrization, patterns.PATTERN_PARAMETRIZATIONS)
         _check_choice("pattern_start", self.pattern_start, patterns.PATTERN_STARTS)
         if not 0 <= self.pattern_grid <= self.pattern_size:

@@ -31,7 +31,9 @@ of being rendered online; which ones is a pure function of (seed, step, rank, th
 resume against the same pool repeats the run. The pool is loaded at the first step (after a
 resume's pattern is in place) and refused if it was made under another pattern, setup, size or
 generator mix; the pattern must not change (``pattern_lr = 0`` or a fixed pattern), nor the setup
-(no ``perturb``). The noise and the losses treat pooled samples as any other.
+(no ``perturb``). The noise and the losses treat pooled samples as any other. ``val_exact = true``
+validates on the validation materials' exact renders as well (rendered once into the run folder,
+``validation_exact.csv``): the online inputs' validation cannot see what the pool is for.
 
 Devices: ``device = "auto" | "cpu" | "cuda" | "cuda:N"`` places the network, the critic, the
 losses and the pattern's logits (``auto``: CUDA where available, else the CPU; under torchrun plain
@@ -84,7 +86,7 @@ from svbrdf_base.fileio import output_folder
 from . import losses, patterns, procedural
 from .crops import crop_positions, crop_windows, take_crops
 from .data_loading import BatchLoader, BatchSpec, batch_materials, batch_seeds
-from .exact_pool import load_pool, pool_indices
+from .exact_pool import load_pool, pool_indices, render_material
 from .metrics import map_rmse
 from .model import CHECKPOINT_FORMAT, ReconstructionModel, safe_load, safe_save
 from .network import PatchCritic, SVBRDFNet
@@ -189,6 +191,7 @@ class Trainer:
         self.timing = {"data": 0.0, "render": 0.0, "staging": 0.0, "network": 0.0, "critic": 0.0}
         self.val_images = None
         self.exact_pool = None  # exact_pool.ExactPool, loaded by the first step (after a resume's pattern)
+        self.val_exact_images = None  # validate_exact's inputs, made or loaded by its first call
 
     # ----------------------------------------------------------------- pieces
     def pattern(self) -> torch.Tensor:
@@ -383,6 +386,34 @@ class Trainer:
         self.val_images = image.cpu()  # the oracle's are on the device
         return map_rmse(torch.cat(preds), self.val_maps)
 
+    @torch.no_grad()
+    def validate_exact(self) -> dict[str, float]:
+        """:meth:`validate` on the validation materials' exact renders (``val_exact``), made once
+        (``exact_pool.render_material``) into ``validation_exact_inputs.pt`` in the run folder and
+        reused while the pattern, setup and materials are the same."""
+        c = self.config
+        seeds = procedural.test_seeds(c.val_count)
+        maps = procedural.generate_batch(seeds, c.size)
+        if self.val_exact_images is None:
+            pattern = self.current_pattern()
+            key = {"pattern": pattern, "setup": self.setup.to_dict(), "maps": maps}
+            path = self.out / "validation_exact_inputs.pt"
+            cached = torch.load(path, weights_only=True) if path.exists() else None
+            if cached is not None and cached["setup"] == key["setup"] and all(
+                    cached[k].shape == key[k].shape and torch.equal(cached[k], key[k]) for k in ("pattern", "maps")):
+                self.val_exact_images = cached["images"]
+            else:
+                self.val_exact_images = torch.cat([render_material(maps[k:k + 1], pattern, self.setup)
+                                                   for k in range(len(maps))])
+                if self.rank == 0:
+                    safe_save({**key, "images": self.val_exact_images}, path)
+        preds = []
+        for i in range(0, len(maps), 8):
+            with self.autocast():
+                image = self.net_input(self.staging.to_device(self.val_exact_images[i:i + 8]))
+                preds.append(self.shipped_net()(image).float().cpu())
+        return map_rmse(torch.cat(preds), maps)
+
     # ----------------------------------------------------------------- checkpoints
     def state(self) -> dict:
         """Everything a resume needs, as CPU tensors (so the file loads on any device)."""
@@ -512,6 +543,8 @@ def _loop(trainer: Trainer, config: TrainConfig, log: RunLog | None,
                 val = trainer.validate()
                 log.validation(step, val)
                 row["validation"] = val
+                if config.val_exact:
+                    log.validation_exact(step, trainer.validate_exact())
             if step % config.image_every == 0 or step == config.steps:
                 log.images(step, trainer.current_pattern(),
                            trainer.val_images[0] if trainer.val_images is not None else None)

@@ -115,3 +115,23 @@ def test_the_command_refuses_bad_input_with_one_line(tmp_path, capsys):
     assert exact_pool_cli.main(["--out", str(tmp_path), "--count", "5", "--start", last]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "training range" in err[0]
+
+
+def test_val_exact_validates_on_exact_renders_made_once(tmp_path):
+    config = tiny_config(tmp_path, 2, pattern="constant", val_exact=True, pattern_size=64)
+    trainer = training.train(config)
+    inputs = tmp_path / "validation_exact_inputs.pt"
+    stored = torch.load(inputs, weights_only=True)
+    maps = procedural.generate_batch(procedural.test_seeds(config.val_count), config.size)
+    assert torch.equal(stored["maps"], maps)
+    fine = render_exact(maps, trainer.current_pattern(), trainer.setup, supersample=8)
+    assert relative_rmse(stored["images"], fine) < 1e-3
+    rows = (tmp_path / "validation_exact.csv").read_text().splitlines()
+    assert rows[0] == "step,normal,diffuse,roughness,specular,average" and rows[1].startswith("2,")
+    assert rows[1] != (tmp_path / "validation.csv").read_text().splitlines()[1]  # the online inputs' row
+    made = inputs.stat().st_mtime_ns
+    training.train(tiny_config(tmp_path, 4, pattern="constant", val_exact=True, pattern_size=64), resume=True)
+    assert inputs.stat().st_mtime_ns == made  # reused, not rendered again
+    assert [r.split(",")[0] for r in (tmp_path / "validation_exact.csv").read_text().splitlines()[1:]] == ["2", "4"]
+    with pytest.raises(InputError, match="val_exact"):
+        tiny_config(tmp_path, 1, val_exact=True)  # a learned pattern that trains
