@@ -285,11 +285,11 @@ class Trainer:
         t1 = time.perf_counter()
         staged = self.staging.seconds
         pattern = self.pattern()
-        # the oracle renders on the device, so its maps cross first; the OpenCL op renders host maps
         pooled = self.pool_indices(step, len(host_maps))
         n_pool = len(pooled)
         if n_pool:  # the batch's first samples: pool materials with their exact renders
             host_maps = torch.cat([self.exact_pool.maps[pooled], host_maps[n_pool:]])
+        # the oracle renders on the device, so its maps cross first; the OpenCL op renders host maps
         maps = self.staging.to_device(host_maps) if self.oracle else None
         rendered = (self.render((host_maps if maps is None else maps)[n_pool:], pattern, self.step_setup(step))
                     if n_pool < len(host_maps) else None)
