@@ -49,7 +49,10 @@ set of free maps and low-resolution correction tried on tuning materials stayed 
 1.14 times the network's average map RMSE. The widths nearest 0.99 (today's :data:`PRIOR_SIGMA`)
 fit the photo 2.5 to 3.6 times less closely than looser ones, which made the maps worse. Against
 LTC-rendered photos, where its renderer is exact, it does no better (``bench_refine --part
-limits``), nor does adapting the network's own weights to the photo.
+limits``), nor does adapting the network's own weights to the photo, nor a shared-material prior
+(k-means regions of the network's maps sharing one roughness correction: 0.986x on the tuning
+materials, 1.001x and 1.011x on the held-out and outside sets with the step-31633 model, whose
+linearised bound is 0.886x).
 """
 
 from __future__ import annotations
