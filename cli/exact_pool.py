@@ -8,11 +8,11 @@ import sys
 from cli.common import Parser, Progress, non_negative_int, positive_int, run
 
 EXAMPLE = """example:
-  svbrdf-exact-pool --model runs/shipped_v2/model.pt --out runs/exact_pool --count 500
-      renders training materials 700000000..700000499 (generator mix v2) under the model's pattern
-      and setup at its size, one file each; run it again with a larger --count to extend the pool,
-      or after an interruption to finish it. Then train with exact_pool = "runs/exact_pool" and
-      exact_fraction = 0.5 (the pattern held: pattern_lr = 0).
+  svbrdf-exact-pool --out runs/exact_pool --count 500
+      renders training materials 700000000..700000499 (generator mix v2) under the shipped model's
+      pattern and setup at its size (--model for another), one file each; run it again with a
+      larger --count to extend the pool, or after an interruption to finish it. Then train with
+      exact_pool = "runs/exact_pool" and exact_fraction = 0.5 (the pattern held: pattern_lr = 0).
 """
 
 
