@@ -37,6 +37,7 @@ sys.path.insert(0, str(ROOT))
 from ltcrender import render  # noqa: E402
 from reconstruct import load_model, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
+from reconstruct.identifiability import relative_image_error  # noqa: E402
 from reconstruct.metrics import map_rmse  # noqa: E402
 
 MAPS = ("normal", "diffuse", "roughness", "specular", "average")
@@ -50,10 +51,6 @@ def smooth_field(shape: torch.Size, cells: int, seed: int) -> torch.Tensor:
     z = torch.randn(b, 1, cells + 1, cells + 1, generator=torch.Generator().manual_seed(seed))
     f = F.interpolate(z, size=(h, w), mode="bicubic", align_corners=True)
     return (f - f.mean(dim=(2, 3), keepdim=True)) / f.std(dim=(2, 3), keepdim=True)
-
-
-def relative_rmse(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    return (a - b).pow(2).mean(dim=(1, 2, 3)).sqrt() / b.pow(2).mean(dim=(1, 2, 3)).sqrt()
 
 
 def main() -> None:
@@ -83,7 +80,7 @@ def main() -> None:
         inputs[f"LTC x the exact/LTC ratio low-passed ({LOWPASS} px)"] = ltc * smooth
         inputs["exact / that low-passed ratio"] = exact / smooth
         inputs["exact / its mean gain to LTC per channel"] = exact / gain
-        gap = float(relative_rmse(exact, ltc).median())
+        gap = float(relative_image_error(exact, ltc).median())
         lines += [f"Model `{path}` (step {model.info.get('steps')}); the exact render is {100 * gap:.1f} % off "
                   "the LTC one (relative RMSE, median over materials).", "",
                   "| input | " + " | ".join(MAPS) + " |", "|---|" + "---|" * len(MAPS)]

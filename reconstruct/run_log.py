@@ -110,19 +110,19 @@ class RunLog:
 
     def validation(self, step: int, rmse: Mapping[str, float]) -> None:
         """A row of validation.csv (five decimals) and its TensorBoard scalars."""
-        append_line(self.val_path, csv_line([step] + [f"{rmse[k]:.5f}" for k in VALIDATION_FIELDS[1:]]))
-        if self.writer is not None:
-            for k, v in rmse.items():
-                self.writer.add_scalar(f"validation/rmse_{k}", v, step)
+        self._validation_row(self.val_path, "validation", step, rmse)
 
     def validation_exact(self, step: int, rmse: Mapping[str, float]) -> None:
         """A row of validation_exact.csv (the validation materials' exact renders as inputs)."""
         if not self.val_exact_path.exists():
             write_text(self.val_exact_path, csv_line(VALIDATION_FIELDS))
-        append_line(self.val_exact_path, csv_line([step] + [f"{rmse[k]:.5f}" for k in VALIDATION_FIELDS[1:]]))
+        self._validation_row(self.val_exact_path, "validation_exact", step, rmse)
+
+    def _validation_row(self, path: Path, tag: str, step: int, rmse: Mapping[str, float]) -> None:
+        append_line(path, csv_line([step] + [f"{rmse[k]:.5f}" for k in VALIDATION_FIELDS[1:]]))
         if self.writer is not None:
             for k, v in rmse.items():
-                self.writer.add_scalar(f"validation_exact/rmse_{k}", v, step)
+                self.writer.add_scalar(f"{tag}/rmse_{k}", v, step)
 
     def images(self, step: int, pattern: torch.Tensor, validation_input: torch.Tensor | None) -> None:
         """TensorBoard: the pattern and the first validation input, sRGB-encoded."""

@@ -98,6 +98,12 @@ class TrainConfig:
     network: dict = field(default_factory=lambda: dict(DEFAULT_NET_CONFIG))
     setup: dict = field(default_factory=lambda: CaptureSetup().to_dict())
 
+    @property
+    def pattern_fixed(self) -> bool:
+        """Whether the run renders under one screen pattern throughout (a fixed or picked one, or a
+        learned one held by ``pattern_lr = 0``), which exact renders made once need."""
+        return self.pattern != "point" and not (self.pattern == "learned" and self.pattern_lr > 0)
+
     def validate(self) -> None:
         """InputError naming the first setting of a wrong type or value."""
         defaults = TrainConfig()
@@ -122,13 +128,13 @@ class TrainConfig:
         if self.exact_fraction:
             if not self.exact_pool:
                 raise InputError("config: exact_fraction needs exact_pool, the folder svbrdf-exact-pool made")
-            if self.pattern == "point" or (self.pattern == "learned" and self.pattern_lr > 0):
+            if not self.pattern_fixed:
                 raise InputError("config: exact_fraction needs a screen pattern that does not change (pattern_lr = 0 "
                                  "for a learned one): the pool's exact renders are under one pattern")
             if self.perturb:
                 raise InputError("config: exact_fraction does not take perturb (the pool is rendered under the "
                                  "nominal setup)")
-        if self.val_exact and (self.pattern == "point" or (self.pattern == "learned" and self.pattern_lr > 0)):
+        if self.val_exact and not self.pattern_fixed:
             raise InputError("config: val_exact needs a screen pattern that does not change (pattern_lr = 0 for a "
                              "learned one): the exact validation inputs are rendered once")
         _check_choice("pattern_parametrization", self.pattern_parametrization, patterns.PATTERN_PARAMETRIZATIONS)

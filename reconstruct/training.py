@@ -379,40 +379,37 @@ class Trainer:
             seeds = procedural.test_seeds(c.val_count)
             self.val_maps = procedural.generate_batch(seeds, c.size)
         image = self.render(self.val_maps, self.current_pattern(), self.setup)
-        preds = []
-        for i in range(0, len(image), 8):
-            with self.autocast():
-                preds.append(self.shipped_net()(self.net_input(self.staging.to_device(image[i:i + 8]))).float().cpu())
         self.val_images = image.cpu()  # the oracle's are on the device
+        return self._validation_rmse(image)
+
+    def _validation_rmse(self, images: torch.Tensor) -> dict[str, float]:
+        """Map RMSE of the shipped network's maps from ``images`` of the validation materials."""
+        preds = []
+        for i in range(0, len(images), 8):
+            with self.autocast():
+                preds.append(self.shipped_net()(self.net_input(self.staging.to_device(images[i:i + 8]))).float().cpu())
         return map_rmse(torch.cat(preds), self.val_maps)
 
     @torch.no_grad()
     def validate_exact(self) -> dict[str, float]:
         """:meth:`validate` on the validation materials' exact renders (``val_exact``), made once
         (``exact_pool.render_material``) into ``validation_exact_inputs.pt`` in the run folder and
-        reused while the pattern, setup and materials are the same."""
-        c = self.config
-        seeds = procedural.test_seeds(c.val_count)
-        maps = procedural.generate_batch(seeds, c.size)
+        reused while the pattern, setup and materials are the same. Runs after :meth:`validate`,
+        whose materials it takes."""
         if self.val_exact_images is None:
-            pattern = self.current_pattern()
+            maps, pattern = self.val_maps, self.current_pattern()
             key = {"pattern": pattern, "setup": self.setup.to_dict(), "maps": maps}
             path = self.out / "validation_exact_inputs.pt"
             cached = torch.load(path, weights_only=True) if path.exists() else None
             if cached is not None and cached["setup"] == key["setup"] and all(
-                    cached[k].shape == key[k].shape and torch.equal(cached[k], key[k]) for k in ("pattern", "maps")):
+                    torch.equal(cached[k], key[k]) for k in ("pattern", "maps")):
                 self.val_exact_images = cached["images"]
             else:
                 self.val_exact_images = torch.cat([render_material(maps[k:k + 1], pattern, self.setup)
                                                    for k in range(len(maps))])
                 if self.rank == 0:
                     safe_save({**key, "images": self.val_exact_images}, path)
-        preds = []
-        for i in range(0, len(maps), 8):
-            with self.autocast():
-                image = self.net_input(self.staging.to_device(self.val_exact_images[i:i + 8]))
-                preds.append(self.shipped_net()(image).float().cpu())
-        return map_rmse(torch.cat(preds), maps)
+        return self._validation_rmse(self.val_exact_images)
 
     # ----------------------------------------------------------------- checkpoints
     def state(self) -> dict:
