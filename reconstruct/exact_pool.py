@@ -3,9 +3,10 @@ for ``svbrdf-train``'s ``exact_pool`` / ``exact_fraction``.
 
 Why: the network trains on the online (LTC) renderer's images and meets photos, or the exact
 renderer's images, at test. The two differ by about 2 % (relative RMSE, BENCHMARKS.md), mostly at
-low spatial frequency and in a way that depends on the material (random smooth gain fields of 3 %
-leave the shipped model's maps unchanged; the exact-over-LTC ratio, low-passed, costs it 0.015 of
-the 0.021 by which exact inputs score worse than LTC ones). A network that sees some exact renders
+low spatial frequency and in a way that depends on the material (``benchmarks/bench_input_gap.py``
+on the step-24000 model: random smooth gain fields of 3 % leave its maps unchanged; the
+exact-over-LTC ratio, low-passed, costs it 0.015 of the 0.021 by which exact inputs score worse
+than LTC ones). A network that sees some exact renders
 in training learns the real renderer's response, not the approximation's. An exact render costs
 5 to 80 s here, so they are made once, into a pool that training draws from.
 
@@ -20,8 +21,10 @@ Layout of a pool directory:
   never pair an image with other maps.
 
 Renders use the exact renderer's automatic supersampling clamped at :data:`SUPERSAMPLE_MAX`
-(the midpoint rule's error falls as 1/SS^2: at r = 0.05, SS = 2 is 0.24 % off SS = 5, a tenth of
-the LTC renderer's error, at a fifth of the time). Seeds are training seeds
+(the midpoint rule's error falls as 1/SS^2: on training material 700000006, r_min = 0.05, SS = 2
+was 0.24 % off the automatic SS = 5, a tenth of the LTC renderer's error, in 14 s against 77 s;
+measured 2026-12-23 by hand, and ``tests/test_exact_pool.py`` holds the pool to 1e-3 of SS = 8 on
+small cases). Seeds are training seeds
 (``procedural.train_seed``); :data:`DEFAULT_SEED_START` keeps them apart from the benchmarks'
 tuning materials.
 """
