@@ -15,9 +15,19 @@ and also the pure power law (``a = 0``). The ranges are from a residual bootstra
 ``a >= target``. Days on this machine: samples / ``--samples-per-second``, by default the median
 of the run's own logged steps per second times its batch (the conditions it really trained in).
 
+A second, coarser reading: the *annealed* points, steps where a run's learning rate had decayed to 0
+(``--annealed RUN:STEP``; by default the shipped run's step 11000 and its continuation's step 24000,
+the ends of their cosine decays; step numbers, and so samples, count on across a continuation).
+At a constant rate the error carries the rate's noise floor, which a decay removes, so a curve
+through the annealed points is what a run decayed at any length would reach; it is a pure power
+law through those points (exact with two; least squares in log-log with more), with no range: two
+points allow none. The annealed runs differ in more than samples (the continuation's generator and
+losses changed), which this reading cannot separate.
+
 Writes the ``<!-- learning-curve -->`` section of BENCHMARKS.md.
 
     python benchmarks/learning_curve.py [--run runs/shipped] [--from-step 2000] [--also runs/shipped_v2]
+                                        [--annealed runs/shipped:11000 runs/shipped_v2:24000]
 """
 
 from __future__ import annotations
@@ -71,6 +81,20 @@ def logged_samples_per_second(run: Path, batch: int) -> float | None:
     return float(np.median(rates)) * batch if rates else None
 
 
+def annealed_points(specs: list[str]) -> list[tuple[str, int, int, float]]:
+    """``(run, step, samples seen, average RMSE)`` of each ``RUN:STEP`` in ``specs``."""
+    points = []
+    for spec in specs:
+        run_name, _, step_text = spec.rpartition(":")
+        run = Path(run_name) if Path(run_name).is_absolute() else ROOT / run_name
+        steps, err, config = read_curve(run)
+        step = int(step_text)
+        if step not in steps:
+            sys.exit(f"{spec}: no validation at step {step}")
+        points.append((run_name, step, step * int(config["batch"]), float(err[steps == step][0])))
+    return points
+
+
 def describe(samples: float, per_second: float) -> str:
     if not np.isfinite(samples):
         return "never"
@@ -85,6 +109,8 @@ def main() -> None:
                    help="runs whose points are listed beside, not fitted")
     p.add_argument("--bootstrap", type=int, default=1000)
     p.add_argument("--samples-per-second", type=float, default=None)
+    p.add_argument("--annealed", nargs="*", default=["runs/shipped:11000", "runs/shipped_v2:24000"],
+                   help="RUN:STEP where the run's learning rate had decayed to 0 (module docstring)")
     args = p.parse_args()
     steps, err, config = read_curve(args.run)
     batch = int(config["batch"])
@@ -130,6 +156,16 @@ def main() -> None:
             cells.append(f"{describe(samples_to(t, a, b, c), per_second)}; {describe(lo, per_second)} "
                          f"to {describe(hi, per_second)}")
         lines.append(f"| {label} | {a:.4f} | {b:.3g} | {c:.3f} | {rmse:.4f} | " + " | ".join(cells) + " |")
+    annealed = annealed_points(args.annealed)
+    if len(annealed) >= 2:
+        n_a = np.array([pt[2] for pt in annealed], float)
+        _, b_a, c_a = fit_power_law(n_a, np.array([pt[3] for pt in annealed]), with_floor=False)
+        lines += ["", "Annealed points (the learning rate decayed to 0; module docstring): "
+                  + "; ".join(f"{run} step {step} ({samples / 1e3:.0f} k samples): {e:.4f}"
+                              for run, step, samples, e in annealed)
+                  + f". A pure power law through them: `err = {b_a:.3g} n^-{c_a:.3f}`; "
+                  + "; ".join(f"{t} at {describe(samples_to(t, 0.0, b_a, c_a), per_second)}" for t in TARGETS)
+                  + f" (days at the same {per_second:.2f} samples/s)."]
     lines += ["", "Validation points (average map RMSE), every 1000 steps:", "",
               "| run | " + " | ".join(str(s) for s in steps[steps % 1000 == 0]) + " |",
               "|---|" + "---|" * int((steps % 1000 == 0).sum())]
