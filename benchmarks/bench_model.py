@@ -36,13 +36,18 @@ sys.path.insert(0, str(ROOT))
 
 from ltcrender.exact import render_point_light  # noqa: E402
 from reconstruct import baselines, load_model, outside_set, procedural  # noqa: E402
+from reconstruct.encoding import MAP_SLICES, encode_svbrdf  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
+from reconstruct.metal_ambiguity import metal_mask  # noqa: E402
 from reconstruct.metrics import image_rmse, map_rmse  # noqa: E402
 
 # Novel point lights for re-rendering (world positions, unit radiant intensity scaled below).
 RELIGHT_POSITIONS = ((0.0, 0.0, 1.0), (-0.6, 0.4, 0.8), (0.5, -0.5, 0.6))
 RELIGHT_INTENSITY = 0.6
 MEAN_MAPS_MATERIALS = 256  # training materials the image-free mean maps are averaged over
+# from this roughness up, every metal of benchmarks/metal_ambiguity.py has a dielectric twin within
+# 2 % under the shipped pattern (exact renders): the image cannot take the decision there
+AMBIGUOUS_METAL_ROUGHNESS = 0.85
 
 
 def capture_identity(model) -> tuple[bytes, str, dict]:
@@ -133,6 +138,29 @@ def group_table(title: str, groups: list[str], pred: torch.Tensor, reference: to
     return lines
 
 
+def pixel_group_table(pred: torch.Tensor, maps: torch.Tensor) -> list[str]:
+    """Markdown lines: per-map RMSE over the pixels of classic materials' metal layers below
+    :data:`AMBIGUOUS_METAL_ROUGHNESS` (the decision the image supports), of those at or above it, and
+    of dielectric pixels, with each group's share of the pixels and of the squared error."""
+    metal = metal_mask(maps)
+    rough = maps[:, 6:7] >= AMBIGUOUS_METAL_ROUGHNESS
+    groups = {f"metal, roughness < {AMBIGUOUS_METAL_ROUGHNESS}": metal & ~rough,
+              f"metal, roughness >= {AMBIGUOUS_METAL_ROUGHNESS}": metal & rough, "dielectric": ~metal}
+    squared = (encode_svbrdf(pred.float()) - encode_svbrdf(maps.float())).pow(2)
+    per_map = {name: squared[:, sl].mean(dim=1, keepdim=True) for name, sl in MAP_SLICES.items()}
+    total = sum(v.sum() for v in per_map.values())
+    lines = ["| pixels | share | normal | diffuse | roughness | specular | share of squared error |",
+             "|---|---|---|---|---|---|---|"]
+    for name, mask in groups.items():
+        if not mask.any():
+            continue
+        cells = [f"{float(v[mask].mean().sqrt()):.4f}" for v in per_map.values()]
+        share = float(sum(v[mask].sum() for v in per_map.values()) / total)
+        lines.append(f"| {name} | {100 * float(mask.float().mean()):.1f} % | " + " | ".join(cells)
+                     + f" | {100 * share:.0f} % |")
+    return lines
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--model", default=None, help="model file (default: the shipped one)")
@@ -172,6 +200,9 @@ def main() -> None:
     held_out_mean = baselines.predict_mean_maps(mean, maps)
     family_lines = group_table("Held-out, today's generator (v1), by layers (exact-rendered inputs):",
                                [material_group(info) for _, info in drawn], pred_exact, held_out_mean, maps)
+    family_lines += ["", "Held-out v1 by pixel (exact inputs): the metal/dielectric decision the image supports "
+                     f"(metals below roughness {AMBIGUOUS_METAL_ROUGHNESS}) and the one it does not "
+                     "(`benchmarks/metal_ambiguity.py`):", ""] + pixel_group_table(pred_exact, maps)
     if not args.no_v2:
         drawn_v2 = [procedural.generate_with_info(seed, size, "v2") for seed in seeds]
         maps_v2 = torch.stack([m for m, _ in drawn_v2])
