@@ -19,7 +19,15 @@ as in ``bench_model.py``), the shipped model's maps with the metal/dielectric de
 correctly per pixel (``metal_ambiguity.decided_maps`` with the truth's mask: an oracle, not a
 method), everywhere, on dielectric pixels only, on metal pixels only, and on the metals the
 exact fits of part 1 find a dielectric for within the online renderer's error (``--ambiguous``, 2 %)
-and the others. Writes the ``<!-- metal-ambiguity -->`` section of BENCHMARKS.md.
+and the others.
+
+Part 3, the decision from the photo at test time: per k-means region of the network's maps
+(``bench_refine.region_weights``, 4 regions), both hypotheses built from the network's maps (a metal:
+diffuse 0, specular the light of both albedos; a dielectric: specular 0.05, the rest in the diffuse),
+each with one gain per channel fitted to the photo by least squares (the render is affine in an
+albedo), and the network's own maps with such a gain; a region takes a hypothesis whose residual is
+below ``TAU`` times both others'. On the held-out and outside sets. Writes the
+``<!-- metal-ambiguity -->`` section of BENCHMARKS.md.
 
     python benchmarks/metal_ambiguity.py [--size 64] [--count 24] [--cache /tmp/bench_cache]
 """
@@ -41,7 +49,7 @@ from bench_model import exact_inputs  # noqa: E402
 
 from ltcrender import render  # noqa: E402
 from ltcrender.exact import auto_supersample  # noqa: E402
-from reconstruct import load_model, procedural  # noqa: E402
+from reconstruct import load_model, outside_set, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
 from reconstruct.exact_pool import SUPERSAMPLE_MAX  # noqa: E402
 from reconstruct.identifiability import ramp_pattern  # noqa: E402
@@ -64,6 +72,8 @@ DIELECTRICS = {"orange": (0.6, 0.3, 0.08), "grey": (0.4, 0.4, 0.4), "dark blue":
 DIELECTRIC_F0 = 0.04
 ROUGHNESSES = (0.1, 0.3, 0.5, 0.7, 0.85, 1.0)
 SCREEN_ROUGHNESSES = (0.5, 0.7, 0.85, 1.0)  # part 1b's metals
+TAUS = (0.5, 0.7, 0.9)  # part 3: how much better a hypothesis must explain a region's pixels
+HYPOTHESIS_DIELECTRIC_F0 = 0.05
 
 
 def screens(size: int, learned: torch.Tensor) -> dict[str, tuple[str, torch.Tensor]]:
@@ -114,6 +124,51 @@ def fits_table(renderer: str, model, size: int) -> tuple[list[dict], float]:
         rows.append({"family": family, "name": name, "roughness": r, "own": fit_uniform(image, bases, family),
                      "other": fit_uniform(image, bases, other)})
     return rows, time.perf_counter() - start
+
+
+def region_hypotheses(model, pred: torch.Tensor, photo: torch.Tensor, tau: float) -> tuple[torch.Tensor, dict]:
+    """Part 3: ``pred [B, 10, H, W]`` with each region's decision taken where the photo ``[B, 3, H, W]``
+    supports one (module docstring); and the count of regions per outcome."""
+    from bench_refine import region_weights
+
+    def draw(diffuse: torch.Tensor, specular: torch.Tensor) -> torch.Tensor:
+        maps = pred.clone()
+        maps[:, 3:6], maps[:, 7:10] = diffuse, specular
+        return render(maps, model.pattern, model.setup, "ltc")
+
+    metal_texture = (pred[:, 3:6] + pred[:, 7:10]).clamp(0.0, 1.0)
+    dielectric_texture = (pred[:, 3:6] + (pred[:, 7:10] - HYPOTHESIS_DIELECTRIC_F0).clamp_min(0.0)).clamp(0.0, 1.0)
+    zero, grey = torch.zeros_like(metal_texture), torch.full_like(metal_texture, HYPOTHESIS_DIELECTRIC_F0)
+    metal_const = draw(zero, zero)
+    metal_basis = draw(zero, metal_texture) - metal_const
+    dielectric_const = draw(zero, grey)
+    dielectric_basis = draw(dielectric_texture, grey) - dielectric_const
+    own = render(pred, model.pattern, model.setup, "ltc")
+    labels = region_weights(pred).argmax(1)
+    out, counts = pred.clone(), {"metal": 0, "dielectric": 0, "kept": 0}
+    for b in range(len(pred)):
+        for k in labels[b].unique():
+            region = labels[b] == k
+
+            def fit(basis: torch.Tensor, const: torch.Tensor, b=b, region=region) -> tuple[torch.Tensor, float]:
+                a, y = basis[b][:, region], photo[b][:, region] - const[b][:, region]
+                gain = (a * y).sum(1) / (a * a).sum(1).clamp_min(1e-12)
+                return gain, float(((gain[:, None] * a - y) ** 2).sum())
+
+            metal_gain, metal_res = fit(metal_basis, metal_const)
+            dielectric_gain, dielectric_res = fit(dielectric_basis, dielectric_const)
+            _, own_res = fit(own, torch.zeros_like(own))
+            if metal_res < tau * min(dielectric_res, own_res):
+                out[b, 3:6][:, region] = 0.0
+                out[b, 7:10][:, region] = (metal_gain[:, None] * metal_texture[b][:, region]).clamp(0.0, 1.0)
+                counts["metal"] += 1
+            elif dielectric_res < tau * min(metal_res, own_res):
+                out[b, 3:6][:, region] = (dielectric_gain[:, None] * dielectric_texture[b][:, region]).clamp(0.0, 1.0)
+                out[b, 7:10][:, region] = HYPOTHESIS_DIELECTRIC_F0
+                counts["dielectric"] += 1
+            else:
+                counts["kept"] += 1
+    return out, counts
 
 
 def colour(values: tuple[float, ...]) -> str:
@@ -186,6 +241,20 @@ def main() -> None:
         m = map_rmse(maps_variant, maps)
         lines.append(f"| {name} | {m['normal']:.4f} | {m['diffuse']:.4f} | {m['roughness']:.4f} | "
                      f"{m['specular']:.4f} | {m['average']:.4f} |")
+    names, outside = outside_set.outside_materials(size)
+    outside_exact, outside_cached = exact_inputs(model, outside, names, Path(args.cache))
+    lines += ["", "Part 3: the decision from the photo at test time, per k-means region of the network's maps "
+              f"(exact inputs, all cached: {cached}, {outside_cached}):", "",
+              "| set | network | " + " | ".join(f"tau {t}: average (regions metal / dielectric / kept)" for t in TAUS)
+              + " |", "|---|---|" + "---|" * len(TAUS)]
+    for set_name, set_maps, photo in (("held-out v1", maps, exact), ("outside set", outside, outside_exact)):
+        set_pred = predict_batched(model, photo)
+        cells = []
+        for tau in TAUS:
+            decided_set, counts = region_hypotheses(model, set_pred, photo, tau)
+            cells.append(f"{map_rmse(decided_set, set_maps)['average']:.4f} ({counts['metal']} / "
+                         f"{counts['dielectric']} / {counts['kept']})")
+        lines.append(f"| {set_name} | {map_rmse(set_pred, set_maps)['average']:.4f} | " + " | ".join(cells) + " |")
     text = "## Metal or dielectric: what one photo tells (`benchmarks/metal_ambiguity.py`)\n\n" + "\n".join(lines)
     print(text)
     write_section(ROOT / "BENCHMARKS.md", "metal-ambiguity", text)
