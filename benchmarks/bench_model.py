@@ -138,26 +138,38 @@ def group_table(title: str, groups: list[str], pred: torch.Tensor, reference: to
     return lines
 
 
-def pixel_group_table(pred: torch.Tensor, maps: torch.Tensor) -> list[str]:
-    """Markdown lines: per-map RMSE over the pixels of classic materials' metal layers below
+def pixel_groups(maps: torch.Tensor) -> dict[str, torch.Tensor]:
+    """``[B, 1, H, W]`` masks of classic materials' metal pixels below
     :data:`AMBIGUOUS_METAL_ROUGHNESS` (the decision the image supports), of those at or above it, and
-    of dielectric pixels, with each group's share of the pixels and of the squared error."""
+    of dielectric pixels."""
     metal = metal_mask(maps)
     rough = maps[:, 6:7] >= AMBIGUOUS_METAL_ROUGHNESS
-    groups = {f"metal, roughness < {AMBIGUOUS_METAL_ROUGHNESS}": metal & ~rough,
-              f"metal, roughness >= {AMBIGUOUS_METAL_ROUGHNESS}": metal & rough, "dielectric": ~metal}
+    return {f"metal, roughness < {AMBIGUOUS_METAL_ROUGHNESS}": metal & ~rough,
+            f"metal, roughness >= {AMBIGUOUS_METAL_ROUGHNESS}": metal & rough, "dielectric": ~metal}
+
+
+def pixel_group_rmse(pred: torch.Tensor, maps: torch.Tensor) -> dict[str, dict[str, float]]:
+    """Per :func:`pixel_groups` group (absent groups left out): each map's RMSE over its pixels, the
+    group's ``share`` of the pixels and its ``error_share`` of the squared error of all maps."""
     squared = (encode_svbrdf(pred.float()) - encode_svbrdf(maps.float())).pow(2)
     per_map = {name: squared[:, sl].mean(dim=1, keepdim=True) for name, sl in MAP_SLICES.items()}
     total = sum(v.sum() for v in per_map.values())
+    out = {}
+    for name, mask in pixel_groups(maps).items():
+        if mask.any():
+            out[name] = {**{m: float(v[mask].mean().sqrt()) for m, v in per_map.items()},
+                         "share": float(mask.float().mean()),
+                         "error_share": float(sum(v[mask].sum() for v in per_map.values()) / total)}
+    return out
+
+
+def pixel_group_table(pred: torch.Tensor, maps: torch.Tensor) -> list[str]:
+    """Markdown lines of :func:`pixel_group_rmse`."""
     lines = ["| pixels | share | normal | diffuse | roughness | specular | share of squared error |",
              "|---|---|---|---|---|---|---|"]
-    for name, mask in groups.items():
-        if not mask.any():
-            continue
-        cells = [f"{float(v[mask].mean().sqrt()):.4f}" for v in per_map.values()]
-        share = float(sum(v[mask].sum() for v in per_map.values()) / total)
-        lines.append(f"| {name} | {100 * float(mask.float().mean()):.1f} % | " + " | ".join(cells)
-                     + f" | {100 * share:.0f} % |")
+    for name, g in pixel_group_rmse(pred, maps).items():
+        lines.append(f"| {name} | {100 * g['share']:.1f} % | {g['normal']:.4f} | {g['diffuse']:.4f} | "
+                     f"{g['roughness']:.4f} | {g['specular']:.4f} | {100 * g['error_share']:.0f} % |")
     return lines
 
 
