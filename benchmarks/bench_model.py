@@ -48,6 +48,8 @@ MEAN_MAPS_MATERIALS = 256  # training materials the image-free mean maps are ave
 # from this roughness up, every metal of benchmarks/metal_ambiguity.py has a dielectric twin within
 # 2 % under the shipped pattern (exact renders): the image cannot take the decision there
 AMBIGUOUS_METAL_ROUGHNESS = 0.85
+PIXEL_GROUPS = (f"metal, roughness < {AMBIGUOUS_METAL_ROUGHNESS}", f"metal, roughness >= {AMBIGUOUS_METAL_ROUGHNESS}",
+                "dielectric")  # pixel_groups' names, in its order
 
 
 def capture_identity(model) -> tuple[bytes, str, dict]:
@@ -144,8 +146,7 @@ def pixel_groups(maps: torch.Tensor) -> dict[str, torch.Tensor]:
     of dielectric pixels."""
     metal = metal_mask(maps)
     rough = maps[:, 6:7] >= AMBIGUOUS_METAL_ROUGHNESS
-    return {f"metal, roughness < {AMBIGUOUS_METAL_ROUGHNESS}": metal & ~rough,
-            f"metal, roughness >= {AMBIGUOUS_METAL_ROUGHNESS}": metal & rough, "dielectric": ~metal}
+    return dict(zip(PIXEL_GROUPS, (metal & ~rough, metal & rough, ~metal), strict=True))
 
 
 def pixel_group_rmse(pred: torch.Tensor, maps: torch.Tensor) -> dict[str, dict[str, float]]:

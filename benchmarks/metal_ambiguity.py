@@ -55,6 +55,7 @@ from reconstruct.exact_pool import SUPERSAMPLE_MAX  # noqa: E402
 from reconstruct.identifiability import ramp_pattern  # noqa: E402
 from reconstruct.metal_ambiguity import (  # noqa: E402
     albedo_bases,
+    channel_gain,
     decided_maps,
     fit_uniform,
     metal_mask,
@@ -152,7 +153,7 @@ def region_hypotheses(model, pred: torch.Tensor, photo: torch.Tensor, tau: float
 
             def fit(basis: torch.Tensor, const: torch.Tensor, b=b, region=region) -> tuple[torch.Tensor, float]:
                 a, y = basis[b][:, region], photo[b][:, region] - const[b][:, region]
-                gain = (a * y).sum(1) / (a * a).sum(1).clamp_min(1e-12)
+                gain = channel_gain(a, y)
                 return gain, float(((gain[:, None] * a - y) ** 2).sum())
 
             metal_gain, metal_res = fit(metal_basis, metal_const)
@@ -224,13 +225,13 @@ def main() -> None:
     variants = [("the shipped model", pred), ("decided correctly everywhere", decided),
                 ("on dielectric pixels only", torch.where(metal, pred, decided)),
                 ("on metal pixels only", torch.where(metal, decided, pred))]
+    hard = metal & (rough >= ambiguous_from) if ambiguous_from is not None else torch.zeros_like(metal)
     if ambiguous_from is not None:
-        hard = metal & (rough >= ambiguous_from)
         variants += [(f"everywhere except metals of roughness >= {ambiguous_from} (the ambiguous ones)",
                       torch.where(hard, pred, decided)),
                      (f"on metals of roughness >= {ambiguous_from} only", torch.where(hard, decided, pred))]
     share = float(metal.float().mean())
-    hard_share = float((metal & (rough >= ambiguous_from)).float().mean()) if ambiguous_from is not None else 0.0
+    hard_share = float(hard.float().mean())
     lines += ["", f"Part 2: the shipped model on {len(seeds)} held-out v1 materials (exact inputs; all cached: "
               f"{cached}); {100 * share:.1f} % of their pixels are metal, {100 * hard_share:.1f} % metals of "
               f"roughness >= {ambiguous_from} (from which every metal of part 1 has a dielectric within "
@@ -247,8 +248,9 @@ def main() -> None:
               f"(exact inputs, all cached: {cached}, {outside_cached}):", "",
               "| set | network | " + " | ".join(f"tau {t}: average (regions metal / dielectric / kept)" for t in TAUS)
               + " |", "|---|---|" + "---|" * len(TAUS)]
-    for set_name, set_maps, photo in (("held-out v1", maps, exact), ("outside set", outside, outside_exact)):
-        set_pred = predict_batched(model, photo)
+    for set_name, set_maps, photo, set_pred in (("held-out v1", maps, exact, pred),
+                                                ("outside set", outside, outside_exact,
+                                                 predict_batched(model, outside_exact))):
         cells = []
         for tau in TAUS:
             decided_set, counts = region_hypotheses(model, set_pred, photo, tau)

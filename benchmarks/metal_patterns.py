@@ -27,7 +27,7 @@ from benchmarks_md import write_section
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench_model import exact_inputs, pixel_group_rmse, pixel_groups  # noqa: E402
+from bench_model import PIXEL_GROUPS, exact_inputs, pixel_group_rmse  # noqa: E402
 
 from reconstruct import load_model, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
@@ -52,12 +52,10 @@ def score_run(run: Path, count: int, cache: Path) -> dict:
     groups = pixel_group_rmse(pred, maps)
     per_material = {"all": torch.tensor([map_rmse(pred[k:k + 1], maps[k:k + 1])["average"] for k in range(count)],
                                         dtype=torch.float64)}
-    for name in pixel_groups(maps):
-        values = []
-        for k in range(count):
-            present = pixel_group_rmse(pred[k:k + 1], maps[k:k + 1])
-            values.append(group_average(present[name]) if name in present else float("nan"))
-        per_material[name] = torch.tensor(values, dtype=torch.float64)
+    present = [pixel_group_rmse(pred[k:k + 1], maps[k:k + 1]) for k in range(count)]
+    for name in PIXEL_GROUPS:
+        per_material[name] = torch.tensor([group_average(g[name]) if name in g else float("nan") for g in present],
+                                          dtype=torch.float64)
     return {"screen": model.pattern_kind.split(":")[0], "seed": int(config["seed"]), "steps": model.info.get("steps"),
             "average": map_rmse(pred, maps)["average"], "groups": groups, "per_material": per_material}
 
@@ -77,7 +75,7 @@ def main() -> None:
     args = p.parse_args()
     rows = [score_run(run, args.count, args.cache) for run in args.runs]
     screens = list(dict.fromkeys(r["screen"] for r in rows))
-    group_names = list(pixel_groups(procedural.generate_batch(procedural.test_seeds(1), 8)))
+    group_names = list(PIXEL_GROUPS)
     lines = ["Command: `python benchmarks/metal_patterns.py --runs "
              + " ".join(str(r) for r in args.runs)
              + f"`; {args.count} held-out v1 materials, exact inputs under each run's screen. Group columns: the "

@@ -94,12 +94,17 @@ class UniformFit:
     relative_error: float
 
 
+def channel_gain(basis: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Per channel, ``argmin_x |x basis - target|^2`` over all of a channel's values: ``[3, ...]`` -> ``[3]``."""
+    num = (basis * target).flatten(1).sum(1)
+    den = (basis * basis).flatten(1).sum(1).clamp_min(1e-30)
+    return num / den
+
+
 def _clamped_coefficient(basis: torch.Tensor, residual: torch.Tensor, upper: float) -> torch.Tensor:
-    """Per channel, ``argmin_x |x basis - residual|^2`` over ``x in [0, upper]`` (a convex 1-D
-    quadratic: the clamped unconstrained minimum is the constrained one). ``[3, H, W]`` -> ``[3]``."""
-    num = (basis * residual).sum(dim=(1, 2))
-    den = (basis * basis).sum(dim=(1, 2)).clamp_min(1e-30)
-    return (num / den).clamp(0.0, upper)
+    """:func:`channel_gain` over ``x in [0, upper]`` (a convex 1-D quadratic: the clamped unconstrained
+    minimum is the constrained one). ``[3, H, W]`` -> ``[3]``."""
+    return channel_gain(basis, residual).clamp(0.0, upper)
 
 
 def fit_uniform(image: torch.Tensor, bases: Sequence[AlbedoBasis], family: str) -> UniformFit:
@@ -109,12 +114,12 @@ def fit_uniform(image: torch.Tensor, bases: Sequence[AlbedoBasis], family: str) 
     if family not in FAMILIES:
         raise ValueError(f"family must be one of {FAMILIES}, not {family!r}")
     target = image.double()
+    if family == "dielectric":
+        levels = torch.linspace(DIELECTRIC_F0_MIN, DIELECTRIC_F0_MAX, DIELECTRIC_F0_LEVELS, dtype=torch.float64)
+    else:
+        levels = torch.linspace(0.0, METAL_DIFFUSE_MAX, METAL_DIFFUSE_LEVELS, dtype=torch.float64)
     best = None
     for basis in bases:
-        if family == "dielectric":
-            levels = torch.linspace(DIELECTRIC_F0_MIN, DIELECTRIC_F0_MAX, DIELECTRIC_F0_LEVELS, dtype=torch.float64)
-        else:
-            levels = torch.linspace(0.0, METAL_DIFFUSE_MAX, METAL_DIFFUSE_LEVELS, dtype=torch.float64)
         for level in levels:
             if family == "dielectric":
                 ks = level.repeat(3)
