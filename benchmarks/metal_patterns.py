@@ -27,9 +27,9 @@ from benchmarks_md import write_section
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench_model import PIXEL_GROUPS, exact_inputs, pixel_group_rmse  # noqa: E402
+from bench_model import MEAN_MAPS_MATERIALS, PIXEL_GROUPS, exact_inputs, pixel_group_rmse  # noqa: E402
 
-from reconstruct import load_model, procedural  # noqa: E402
+from reconstruct import baselines, load_model, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
 from reconstruct.metrics import map_rmse  # noqa: E402
 
@@ -57,6 +57,7 @@ def score_run(run: Path, count: int, cache: Path) -> dict:
         per_material[name] = torch.tensor([group_average(g[name]) if name in g else float("nan") for g in present],
                                           dtype=torch.float64)
     return {"screen": model.pattern_kind.split(":")[0], "seed": int(config["seed"]), "steps": model.info.get("steps"),
+            "size": size,
             "average": map_rmse(pred, maps)["average"], "groups": groups, "per_material": per_material}
 
 
@@ -93,6 +94,16 @@ def main() -> None:
                  f"{mean(lambda r, n=n: r['groups'][n]['specular']):.3f})" for n in group_names]
         lines.append(f"| {screen} | {', '.join(str(r['seed']) for r in mine)} | {mine[0]['steps']} | "
                      f"{mean(lambda r: r['average']):.4f} | " + " | ".join(cells) + " |")
+    # the image-free reference on the same materials and pixel groups
+    size = rows[0]["size"]
+    maps = procedural.generate_batch(procedural.test_seeds(args.count), size)
+    train = procedural.generate_batch([procedural.train_seed(i) for i in range(MEAN_MAPS_MATERIALS)], size)
+    mean_pred = baselines.predict_mean_maps(baselines.mean_maps(train), maps)
+    mean_groups = pixel_group_rmse(mean_pred, maps)
+    lines.append(f"| mean maps ({MEAN_MAPS_MATERIALS} training materials, no image) | - | - | "
+                 f"{map_rmse(mean_pred, maps)['average']:.4f} | "
+                 + " | ".join(f"{group_average(mean_groups[n]):.4f} ({mean_groups[n]['diffuse']:.3f}, "
+                              f"{mean_groups[n]['specular']:.3f})" for n in group_names) + " |")
     reference = screens[0]
     lines += ["", f"Paired against {reference} (same seed, same material; the number of pairs in brackets):", "",
               "| screen | average | " + " | ".join(group_names) + " |", "|---|---|" + "---|" * len(group_names)]
