@@ -11,13 +11,18 @@ On the held-out materials (``--count``, exact inputs from ``bench_model``'s cach
   merely sensitive to smooth intensity changes of the size of the LTC error?
 - the LTC render times the exact-over-LTC ratio low-passed (box of ``LOWPASS`` pixels), and the
   exact render divided by it: how much of the gap is the ratio's smooth, material-dependent part;
-- the exact render with its per-channel mean gain to the LTC render removed (exposure).
+- the exact render with its per-channel mean gain to the LTC render removed (exposure);
+- with ``--gap FILE``, the LTC render corrected by that render gap model (``svbrdf-fit-gap``,
+  :mod:`reconstruct.render_gap`, fitted on training materials): does it make the inputs the network
+  sees in training behave like exact ones at test?
+
+Beside each input's map RMSE, its relative RMSE against the exact render (median over materials).
 
 Also the relative RMSE of the exact render against the LTC one (median over materials). Writes the
 ``<!-- input-gap -->`` section of BENCHMARKS.md.
 
     python benchmarks/bench_input_gap.py [--models reconstruct/data/model.pt ...] [--count 24]
-                                         [--cache /tmp/bench_cache]
+                                         [--cache /tmp/bench_cache] [--gap runs/render_gap_v2.pt]
 """
 
 from __future__ import annotations
@@ -39,6 +44,7 @@ from reconstruct import load_model, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
 from reconstruct.identifiability import relative_image_error  # noqa: E402
 from reconstruct.metrics import map_rmse  # noqa: E402
+from reconstruct.render_gap import load_render_gap  # noqa: E402
 
 MAPS = ("normal", "diffuse", "roughness", "specular", "average")
 LOWPASS = 17  # pixels of the box the exact/LTC ratio is averaged over (of 128)
@@ -58,7 +64,10 @@ def main() -> None:
     p.add_argument("--models", nargs="+", default=[str(ROOT / "reconstruct" / "data" / "model.pt")])
     p.add_argument("--count", type=int, default=24)
     p.add_argument("--cache", default="/tmp/bench_cache")
+    p.add_argument("--gap", default=None, help="a render gap model (svbrdf-fit-gap) whose corrected LTC renders "
+                   "are scored too")
     args = p.parse_args()
+    gap_model = load_render_gap(args.gap) if args.gap else None
     seeds = procedural.test_seeds(args.count)
     lines = [f"Command: `python benchmarks/bench_input_gap.py --models {' '.join(args.models)} --count {args.count}`; "
              f"{args.count} held-out materials at the models' size, exact inputs from bench_model's cache. Average "
@@ -80,14 +89,18 @@ def main() -> None:
         inputs[f"LTC x the exact/LTC ratio low-passed ({LOWPASS} px)"] = ltc * smooth
         inputs["exact / that low-passed ratio"] = exact / smooth
         inputs["exact / its mean gain to LTC per channel"] = exact / gain
+        if gap_model is not None:
+            inputs[f"LTC corrected by the render gap model `{args.gap}`"] = gap_model.apply_to(truth, model.pattern,
+                                                                                                 model.setup)
         gap = float(relative_image_error(exact, ltc).median())
         lines += [f"Model `{path}` (step {model.info.get('steps')}); the exact render is {100 * gap:.1f} % off "
                   "the LTC one (relative RMSE, median over materials).", "",
-                  "| input | " + " | ".join(MAPS) + " |", "|---|" + "---|" * len(MAPS)]
+                  "| input | " + " | ".join(MAPS) + " | off the exact render |", "|---|" + "---|" * (len(MAPS) + 1)]
         for label, image in inputs.items():
             with torch.no_grad():
                 m = map_rmse(predict_batched(model, image), truth)
-            lines.append(f"| {label} | " + " | ".join(f"{m[k]:.4f}" for k in MAPS) + " |")
+            off = float(relative_image_error(image, exact).median())
+            lines.append(f"| {label} | " + " | ".join(f"{m[k]:.4f}" for k in MAPS) + f" | {100 * off:.2f} % |")
             print(lines[-1], flush=True)
         lines.append("")
     text = "## What makes exact inputs harder (`benchmarks/bench_input_gap.py`)\n\n" + "\n".join(lines).rstrip()

@@ -100,8 +100,21 @@ def relight_rmse(pred: torch.Tensor, maps: torch.Tensor, setup) -> float:
     return sum(errors) / len(errors)
 
 
-def row(name: str, pred: torch.Tensor, maps: torch.Tensor, setup) -> tuple[str, dict, float]:
-    return name, map_rmse(pred, maps), relight_rmse(pred, maps, setup)
+def capture_rerender_error(pred: torch.Tensor, images: torch.Tensor, model) -> float:
+    """Mean over materials of the relative RMSE, ``|render - input| / |input|``, of ``pred``'s online
+    (LTC) render under the model's own capture against the exact-rendered inputs ``images``
+    (issue 15's capture re-render target; the truth's figure is the online renderer's own error)."""
+    rendered = render_images(pred, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
+    error = (rendered - images).flatten(1).norm(dim=1) / images.flatten(1).norm(dim=1).clamp_min(1e-30)
+    return float(error.mean())
+
+
+def row(name: str, pred: torch.Tensor, maps: torch.Tensor, setup, model=None,
+        images: torch.Tensor | None = None) -> tuple[str, dict, float, float]:
+    """A table row: the map RMSE, the novel-light re-render RMSE and, given the exact ``images``
+    and the ``model`` they were captured for, :func:`capture_rerender_error` (else NaN)."""
+    capture = float("nan") if images is None else capture_rerender_error(pred, images, model)
+    return name, map_rmse(pred, maps), relight_rmse(pred, maps, setup), capture
 
 
 def material_group(info: dict) -> str:
@@ -200,16 +213,20 @@ def main() -> None:
     train = procedural.generate_batch([procedural.train_seed(i) for i in range(MEAN_MAPS_MATERIALS)], size)
     mean = baselines.mean_maps(train)
     constant = baselines.best_constant_material(outside)
-    rows = [row("held-out, model, exact-rendered inputs", pred_exact, maps, model.setup),
+    rows = [row("held-out, model, exact-rendered inputs", pred_exact, maps, model.setup, model, exact),
             row("held-out, model, online (LTC) inputs", pred_online, maps, model.setup),
             row(f"held-out, mean maps ({MEAN_MAPS_MATERIALS} training materials, no image)",
-                baselines.predict_mean_maps(mean, maps), maps, model.setup),
-            row("outside set, model, exact-rendered inputs", pred_outside, outside, model.setup),
+                baselines.predict_mean_maps(mean, maps), maps, model.setup, model, exact),
+            row("held-out, the true maps (the online renderer's own error)", maps, maps, model.setup, model, exact),
+            row("outside set, model, exact-rendered inputs", pred_outside, outside, model.setup, model,
+                outside_exact),
             row("outside set, best constant material for the set (no image)",
-                baselines.predict_mean_maps(constant, outside), outside, model.setup),
+                baselines.predict_mean_maps(constant, outside), outside, model.setup, model, outside_exact),
             row(f"outside set, mean maps ({MEAN_MAPS_MATERIALS} training materials, no image)",
-                baselines.predict_mean_maps(mean, outside), outside, model.setup)]
-    ratio = rows[3][1]["average"] / rows[4][1]["average"]
+                baselines.predict_mean_maps(mean, outside), outside, model.setup, model, outside_exact),
+            row("outside set, the true maps (the online renderer's own error)", outside, outside, model.setup,
+                model, outside_exact)]
+    ratio = rows[4][1]["average"] / rows[5][1]["average"]
     held_out_mean = baselines.predict_mean_maps(mean, maps)
     family_lines = group_table("Held-out, today's generator (v1), by layers (exact-rendered inputs):",
                                [material_group(info) for _, info in drawn], pred_exact, held_out_mean, maps)
@@ -237,11 +254,13 @@ def main() -> None:
              f"(seeds {seeds[0]}..{seeds[-1]}) and the {len(names)} materials of the frozen outside set "
              f"(`reconstruct/outside_set.py`) at {size} x {size}; exact inputs took {exact_seconds:.0f} s "
              f"and {outside_seconds:.0f} s (all cached: {cached}, {outside_cached}).", "",
-             "| set, predictor | normal | diffuse | roughness | specular | average | re-render (3 point lights) |",
-             "|---|---|---|---|---|---|---|"]
-    for name, m, relit in rows:
+             "| set, predictor | normal | diffuse | roughness | specular | average | re-render (3 point lights) "
+             "| re-render under the capture, relative (online render against the exact input) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, m, relit, capture in rows:
         lines.append(f"| {name} | {m['normal']:.4f} | {m['diffuse']:.4f} | {m['roughness']:.4f} | "
-                     f"{m['specular']:.4f} | {m['average']:.4f} | {relit:.4f} |")
+                     f"{m['specular']:.4f} | {m['average']:.4f} | {relit:.4f} | "
+                     + ("" if capture != capture else f"{100 * capture:.1f} %") + " |")
     lines += [""] + family_lines
     lines += ["", f"Outside set: the model's average map RMSE is {ratio:.2f}x the best constant material's "
               "(issue 15's target: <= 0.8x, then 0.5x). Per material (average map RMSE):", "",

@@ -31,7 +31,7 @@ from bench_model import MEAN_MAPS_MATERIALS, PIXEL_GROUPS, exact_inputs, pixel_g
 
 from reconstruct import baselines, load_model, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
-from reconstruct.metrics import map_rmse  # noqa: E402
+from reconstruct.metrics import map_rmse, paired_difference  # noqa: E402
 
 MAPS = ("normal", "diffuse", "roughness", "specular")
 
@@ -62,10 +62,8 @@ def score_run(run: Path, count: int, cache: Path) -> dict:
 
 
 def paired(a: torch.Tensor, b: torch.Tensor) -> str:
-    d = (b - a)[~torch.isnan(b - a)]
-    if len(d) < 2:
-        return "n/a"
-    return f"{float(d.mean()):+.4f} +- {float(2 * d.std() / len(d) ** 0.5):.4f} ({len(d)})"
+    mean, half_width, n = paired_difference(a, b, z=2.0)
+    return "n/a" if n < 2 else f"{mean:+.4f} +- {half_width:.4f} ({n})"
 
 
 def main() -> None:

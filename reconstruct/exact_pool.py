@@ -137,6 +137,18 @@ def load_pool(directory: str | Path, pattern: torch.Tensor, setup: CaptureSetup,
                      torch.stack([e["image"] for e in entries]))
 
 
+def load_pool_as_made(directory: str | Path) -> tuple[ExactPool, torch.Tensor, CaptureSetup]:
+    """Every material of the pool at ``directory`` with the pattern ``[3, Hp, Wp]`` and setup it was
+    rendered under (its ``capture.pt``), for work on the pool itself (``svbrdf-fit-gap``)."""
+    path = Path(directory) / CAPTURE_FILE
+    if not path.exists():
+        raise InputError(f"exact pool {directory}: not found (make it with svbrdf-exact-pool)")
+    capture = torch.load(path, weights_only=True)
+    setup = CaptureSetup.from_dict(capture["setup"])
+    return (load_pool(directory, capture["pattern"], setup, capture["size"], capture["families"]),
+            capture["pattern"], setup)
+
+
 def pool_indices(seed: int, step: int, rank: int, batch: int, fraction: float, pool_size: int) -> torch.Tensor:
     """Which pool materials replace a batch's first samples at ``step``: ``round(fraction * batch)``
     indices into the pool, a pure function of (seed, step, rank, the pool's size)."""

@@ -84,3 +84,15 @@ def ssim(x: torch.Tensor, y: torch.Tensor, data_range: float = 1.0) -> torch.Ten
     cov = blur(x * y) - mu_x * mu_y
     index = ((2 * mu_x * mu_y + c1) * (2 * cov + c2)) / ((mu_x * mu_x + mu_y * mu_y + c1) * (var_x + var_y + c2))
     return index.mean(dim=(1, 2, 3))
+
+
+def paired_difference(reference: torch.Tensor, candidate: torch.Tensor,
+                      z: float = 1.96) -> tuple[float, float, int]:
+    """``candidate - reference`` over paired per-item scores ``[N]`` (items where either is NaN left
+    out): the mean difference, ``z`` standard errors of it (1.96: the half-width of a normal 95 %
+    interval; NaN below two items) and the number of pairs."""
+    d = (candidate.double() - reference.double())
+    d = d[~torch.isnan(d)]
+    if len(d) < 2:
+        return (float(d.mean()) if len(d) else float("nan")), float("nan"), len(d)
+    return float(d.mean()), float(z * d.std(unbiased=True) / len(d) ** 0.5), len(d)

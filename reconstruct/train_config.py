@@ -75,6 +75,9 @@ class TrainConfig:
     # being rendered online (reconstruct/exact_pool.py)
     exact_fraction: float = 0.0
     exact_pool: str = ""
+    # a render gap model (svbrdf-fit-gap's file, reconstruct/render_gap.py): every online render is
+    # corrected by it towards the exact renderer's, under the held pattern it was fitted for
+    render_gap: str = ""
     # also validate on the validation materials' exact renders (made once into the run folder's
     # validation_exact_inputs.pt; the pattern must not change): validation_exact.csv
     val_exact: bool = False
@@ -134,6 +137,16 @@ class TrainConfig:
             if self.perturb:
                 raise InputError("config: exact_fraction does not take perturb (the pool is rendered under the "
                                  "nominal setup)")
+        if self.render_gap:
+            if not self.pattern_fixed:
+                raise InputError("config: render_gap needs a screen pattern that does not change (pattern_lr = 0 for "
+                                 "a learned one): the model is fitted under one pattern")
+            if self.perturb:
+                raise InputError("config: render_gap does not take perturb (the model is fitted under the nominal "
+                                 "setup)")
+            if self.renderer == "oracle" or self.pattern == "point":
+                raise InputError("config: render_gap corrects the OpenCL renderer's screen images (not the oracle's, "
+                                 "nor the point light's)")
         if self.val_exact and not self.pattern_fixed:
             raise InputError("config: val_exact needs a screen pattern that does not change (pattern_lr = 0 for a "
                              "learned one): the exact validation inputs are rendered once")

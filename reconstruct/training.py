@@ -35,6 +35,12 @@ generator mix; the pattern must not change (``pattern_lr = 0`` or a fixed patter
 validates on the validation materials' exact renders as well (rendered once into the run folder,
 ``validation_exact.csv``): the online inputs' validation cannot see what the pool is for.
 
+The render gap (``render_gap = "FILE"``, off by default): every online render is corrected towards
+the exact renderer's by a model fitted to an exact pool's pairs (``svbrdf-fit-gap``,
+:mod:`reconstruct.render_gap`), so that the samples the pool cannot supply look like exact renders
+too. The model is loaded at the first online render and refused if fitted under another pattern or
+setup; as with the pool, the pattern and the setup must not change.
+
 Devices: ``device = "auto" | "cpu" | "cuda" | "cuda:N"`` places the network, the critic, the
 losses and the pattern's logits (``auto``: CUDA where available, else the CPU; under torchrun plain
 ``cuda`` is the rank's ``LOCAL_RANK`` GPU). The materials are made on the host and the OpenCL
@@ -90,6 +96,7 @@ from .exact_pool import load_pool, pool_indices, render_material
 from .metrics import map_rmse
 from .model import CHECKPOINT_FORMAT, ReconstructionModel, safe_load, safe_save
 from .network import PatchCritic, SVBRDFNet
+from .render_gap import capture_key, load_render_gap
 from .run_log import CSV_FIELDS, VALIDATION_FIELDS, RunLog
 from .staging import Staging, resolve_device
 
@@ -191,6 +198,7 @@ class Trainer:
         self.timing = {"data": 0.0, "render": 0.0, "staging": 0.0, "network": 0.0, "critic": 0.0}
         self.val_images = None
         self.exact_pool = None  # exact_pool.ExactPool, loaded by the first step (after a resume's pattern)
+        self.gap_model = None  # render_gap.RenderGapModel, loaded by the first online render
         self.val_exact_images = None  # validate_exact's inputs, made or loaded by its first call
 
     # ----------------------------------------------------------------- pieces
@@ -245,6 +253,18 @@ class Trainer:
             torch.cuda.synchronize(self.device)
         return image
 
+    def render_online(self, maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
+        """:meth:`render`, or with ``render_gap`` the LTC render corrected towards the exact one by the
+        gap model (loaded and checked against this run's capture on the first call; the pattern is
+        held there, so the image carries no gradient to it)."""
+        if not self.config.render_gap:
+            return self.render(maps, pattern, setup)
+        if self.gap_model is None:
+            self.gap_model = load_render_gap(self.config.render_gap)
+            if self.gap_model.capture != capture_key(self.current_pattern(), self.setup):
+                raise InputError(f"render_gap {self.config.render_gap}: fitted under another pattern or setup")
+        return self.gap_model.apply_to(maps, self.staging.to_host(pattern).detach(), setup)
+
     def autocast(self):
         """bf16 autocast around the network's forward when ``amp`` is on (CUDA only), else nothing."""
         if not self.config.amp:
@@ -291,7 +311,7 @@ class Trainer:
             host_maps = torch.cat([self.exact_pool.maps[pooled], host_maps[n_pool:]])
         # the oracle renders on the device, so its maps cross first; the OpenCL op renders host maps
         maps = self.staging.to_device(host_maps) if self.oracle else None
-        rendered = (self.render((host_maps if maps is None else maps)[n_pool:], pattern, self.step_setup(step))
+        rendered = (self.render_online((host_maps if maps is None else maps)[n_pool:], pattern, self.step_setup(step))
                     if n_pool < len(host_maps) else None)
         if n_pool:
             exact = self.exact_pool.images[pooled]

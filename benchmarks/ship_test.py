@@ -1,0 +1,109 @@
+"""Should a candidate model replace the shipped one? A paired test on the same materials.
+
+Both models predict from exact-rendered inputs under their own captures (``bench_model.exact_inputs``,
+cached in ``--cache``), and each material's average map RMSE is paired between them, on three sets:
+
+- the held-out procedural seeds under today's generator (v1), ``--count`` of them;
+- the first ``--v2-count`` held-out seeds under the widened generator (v2), its non-classic draws only
+  (a classic v2 draw is the v1 material of the seed, bitwise, already in the first set);
+- the frozen outside set (``reconstruct.outside_set``), all of it.
+
+A candidate ships when its mean paired difference is below zero on the held-out materials of both
+generators taken together and on the outside set, and no set shows it worse beyond its 95 % interval.
+Whether the held-out gain is itself beyond its interval is printed beside the decision. This replaces
+comparing two unpaired averages on 24 materials: those moved by about 0.002 from one checkpoint to the
+next, while most of the spread between materials is shared by the two models and cancels in the
+pairs. Writes the section <!-- ship-test:begin --> ... <!-- ship-test:end --> of BENCHMARKS.md.
+
+    python benchmarks/ship_test.py --candidate PATH [--shipped PATH] [--count 48] [--v2-count 24]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+from benchmarks_md import write_section
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bench_model import exact_inputs, per_material_average  # noqa: E402
+
+from reconstruct import load_model, outside_set, procedural  # noqa: E402
+from reconstruct.evaluation import predict_batched  # noqa: E402
+from reconstruct.metrics import paired_difference  # noqa: E402
+
+HELD_OUT = ("held-out v1", "held-out v2 (non-classic)")  # the sets pooled for the held-out decision
+OUTSIDE = "outside set"
+
+
+def material_sets(count: int, v2_count: int, size: int) -> dict[str, tuple[list, torch.Tensor]]:
+    """Per set (:data:`HELD_OUT`, then :data:`OUTSIDE`): its material names and maps ``[B, 10, size, size]``."""
+    seeds = procedural.test_seeds(count)
+    v2 = [(seed, *procedural.generate_with_info(seed, size, "v2")) for seed in procedural.test_seeds(v2_count)]
+    v2 = [(seed, maps) for seed, maps, info in v2 if info["family"] != "classic"]
+    names, outside = outside_set.outside_materials(size)
+    return {HELD_OUT[0]: (seeds, procedural.generate_batch(seeds, size)),
+            HELD_OUT[1]: ([f"{seed} (v2)" for seed, _ in v2], torch.stack([m for _, m in v2])),
+            OUTSIDE: (names, outside)}
+
+
+def ship_decision(differences: dict[str, torch.Tensor]) -> tuple[bool, str]:
+    """Whether a candidate ships, from each set's per-material ``candidate - shipped`` differences
+    (keys :data:`HELD_OUT` and :data:`OUTSIDE`), and why, in words."""
+    def interval(d: torch.Tensor) -> tuple[float, float]:
+        mean, half_width, _ = paired_difference(torch.zeros_like(d), d)
+        return mean, half_width
+
+    held_mean, held_half = interval(torch.cat([differences[k] for k in HELD_OUT]))
+    outside_mean, _ = interval(differences[OUTSIDE])
+    worse = [k for k, d in differences.items() if interval(d)[0] - interval(d)[1] > 0]
+    ships = held_mean < 0 and outside_mean < 0 and not worse
+    why = (f"held-out {held_mean:+.4f} +- {held_half:.4f} ({'beyond' if held_mean + held_half < 0 else 'within'} "
+           f"its 95 % interval), outside set {outside_mean:+.4f}"
+           + (f"; worse beyond the interval on: {', '.join(worse)}" if worse else ""))
+    return ships, why
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--candidate", required=True, help="the model file that would replace the shipped one")
+    p.add_argument("--shipped", default=None, help="the model it is tested against (default: the shipped one)")
+    p.add_argument("--count", type=int, default=48, help="held-out seeds under the v1 generator")
+    p.add_argument("--v2-count", type=int, default=24, help="held-out seeds drawn under v2 (non-classic kept)")
+    p.add_argument("--cache", default="/tmp/bench_cache")
+    args = p.parse_args()
+    shipped, candidate = load_model(args.shipped), load_model(args.candidate)
+    size = int(shipped.info.get("size", 128))
+    if int(candidate.info.get("size", 128)) != size:
+        raise SystemExit(f"the models' sizes differ: {size} and {candidate.info.get('size')}")
+    sets = material_sets(args.count, args.v2_count, size)
+    scores: dict[str, dict[str, torch.Tensor]] = {}
+    for key, (names, maps) in sets.items():
+        scores[key] = {}
+        for label, model in (("shipped", shipped), ("candidate", candidate)):
+            images, _ = exact_inputs(model, maps, names, Path(args.cache))
+            scores[key][label] = per_material_average(predict_batched(model, images), maps)
+    differences = {k: s["candidate"] - s["shipped"] for k, s in scores.items()}
+    ships, why = ship_decision(differences)
+    lines = [f"Command: `python benchmarks/ship_test.py --candidate {args.candidate}"
+             f"{' --shipped ' + args.shipped if args.shipped else ''} --count {args.count} --v2-count "
+             f"{args.v2_count}`; shipped: {shipped.info}; candidate: {candidate.info}. Average map RMSE per "
+             "material on exact-rendered inputs; difference = candidate - shipped, mean +- 1.96 s.e.", "",
+             "| set | materials | shipped | candidate | paired difference | candidate better on |",
+             "|---|---|---|---|---|---|"]
+    for key, s in scores.items():
+        mean, half, n = paired_difference(s["shipped"], s["candidate"])
+        lines.append(f"| {key} | {n} | {float(s['shipped'].mean()):.4f} | {float(s['candidate'].mean()):.4f} | "
+                     f"{mean:+.4f} +- {half:.4f} | {int((differences[key] < 0).sum())} of {n} |")
+    lines += ["", f"Decision: **{'ship' if ships else 'keep the shipped model'}** ({why})."]
+    text = "## Ship test: a candidate model against the shipped one, paired per material\n\n" + "\n".join(lines)
+    print(text)
+    write_section(ROOT / "BENCHMARKS.md", "ship-test", text)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,63 @@
+"""The paired ship test (benchmarks/ship_test.py) and ``metrics.paired_difference`` on cases with a
+known answer."""
+
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+from ship_test import HELD_OUT, OUTSIDE, ship_decision  # noqa: E402
+
+from reconstruct.metrics import paired_difference  # noqa: E402
+
+
+def test_paired_difference_is_the_mean_difference_with_its_standard_error():
+    reference = torch.tensor([0.2, 0.1, 0.3, 0.25])
+    shift = torch.tensor([-0.01, -0.03, 0.01, -0.01])  # mean -0.01, sample std sqrt(0.0008 / 3)
+    mean, half, n = paired_difference(reference, reference + shift)
+    assert n == 4 and mean == pytest.approx(-0.01, abs=1e-7)
+    assert half == pytest.approx(1.96 * (0.0008 / 3) ** 0.5 / 2, rel=1e-5)
+    assert paired_difference(reference, reference + shift, z=2.0)[1] == pytest.approx(half * 2 / 1.96, rel=1e-6)
+
+
+def test_paired_difference_drops_nan_pairs_and_needs_two_for_an_interval():
+    a = torch.tensor([0.1, float("nan"), 0.3])
+    b = torch.tensor([0.2, 0.5, float("nan")])
+    mean, half, n = paired_difference(a, b)
+    assert n == 1 and mean == pytest.approx(0.1) and half != half
+
+
+def test_pairing_removes_the_spread_between_materials():
+    # materials differ by far more than the models do: unpaired, no difference shows; paired, it does
+    generator = torch.Generator().manual_seed(0)
+    shipped = 0.05 + 0.2 * torch.rand(48, generator=generator, dtype=torch.float64)
+    candidate = shipped - 0.002 + 0.001 * torch.randn(48, generator=generator, dtype=torch.float64)
+    mean, half, _ = paired_difference(shipped, candidate)
+    assert mean + half < 0
+    unpaired_se = float((shipped.var() / 48 + candidate.var() / 48).sqrt())
+    assert abs(mean) < 1.96 * unpaired_se
+
+
+def decision(held_v1, held_v2, outside):
+    return ship_decision({HELD_OUT[0]: torch.tensor(held_v1, dtype=torch.float64),
+                          HELD_OUT[1]: torch.tensor(held_v2, dtype=torch.float64),
+                          OUTSIDE: torch.tensor(outside, dtype=torch.float64)})
+
+
+def test_a_candidate_better_everywhere_ships():
+    ships, why = decision([-0.01, -0.02, -0.005], [-0.01, 0.0], [-0.003, -0.001, 0.001])
+    assert ships and "held-out -0.0090" in why  # the pooled mean of five
+
+
+def test_a_candidate_worse_on_the_outside_set_does_not_ship():
+    ships, _ = decision([-0.01, -0.02, -0.005], [-0.01, 0.0], [0.003, -0.001, 0.001])
+    assert not ships
+
+
+def test_a_candidate_worse_on_one_generator_beyond_its_interval_does_not_ship():
+    # the pooled held-out mean is better, but v2 is worse on every material
+    ships, why = decision([-0.05, -0.04, -0.06, -0.05], [0.010, 0.011, 0.012], [-0.01, -0.02])
+    assert not ships and HELD_OUT[1] in why
