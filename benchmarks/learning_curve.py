@@ -16,8 +16,8 @@ and also the pure power law (``a = 0``). The ranges are from a residual bootstra
 of the run's own logged steps per second times its batch (the conditions it really trained in).
 
 A second, coarser reading: the *annealed* points, steps where a run's learning rate had decayed to 0
-(``--annealed RUN:STEP``; by default the shipped run's step 11000 and its continuation's step 24000,
-the ends of their cosine decays; step numbers, and so samples, count on across a continuation).
+(``--annealed RUN:STEP``; by default the shipped run's step 11000 and its continuation's steps 24000
+and 40000, the ends of their cosine decays; step numbers, and so samples, count on across a continuation).
 At a constant rate the error carries the rate's noise floor, which a decay removes, so a curve
 through the annealed points is what a run decayed at any length would reach; it is a pure power
 law through those points (exact with two; least squares in log-log with more), with no range: two
@@ -27,7 +27,7 @@ losses changed), which this reading cannot separate.
 Writes the ``<!-- learning-curve -->`` section of BENCHMARKS.md.
 
     python benchmarks/learning_curve.py [--run runs/shipped] [--from-step 2000] [--also runs/shipped_v2]
-                                        [--annealed runs/shipped:11000 runs/shipped_v2:24000]
+                                        [--annealed runs/shipped:11000 runs/shipped_v2:24000 runs/shipped_v2:40000]
 """
 
 from __future__ import annotations
@@ -109,7 +109,7 @@ def main() -> None:
                    help="runs whose points are listed beside, not fitted")
     p.add_argument("--bootstrap", type=int, default=1000)
     p.add_argument("--samples-per-second", type=float, default=None)
-    p.add_argument("--annealed", nargs="*", default=["runs/shipped:11000", "runs/shipped_v2:24000"],
+    p.add_argument("--annealed", nargs="*", default=["runs/shipped:11000", "runs/shipped_v2:24000", "runs/shipped_v2:40000"],
                    help="RUN:STEP where the run's learning rate had decayed to 0 (module docstring)")
     args = p.parse_args()
     steps, err, config = read_curve(args.run)

@@ -16,6 +16,7 @@ next, while most of the spread between materials is shared by the two models and
 pairs. Writes the section <!-- ship-test:begin --> ... <!-- ship-test:end --> of BENCHMARKS.md.
 
     python benchmarks/ship_test.py --candidate PATH [--shipped PATH] [--count 48] [--v2-count 24]
+                                   [--section ship-test] [--title TEXT]
 """
 
 from __future__ import annotations
@@ -75,6 +76,9 @@ def main() -> None:
     p.add_argument("--count", type=int, default=48, help="held-out seeds under the v1 generator")
     p.add_argument("--v2-count", type=int, default=24, help="held-out seeds drawn under v2 (non-classic kept)")
     p.add_argument("--cache", default="/tmp/bench_cache")
+    p.add_argument("--section", default="ship-test", help="the BENCHMARKS.md section written (another for "
+                   "comparisons that are not a ship decision)")
+    p.add_argument("--title", default="a candidate model against the shipped one", help="the section's title")
     args = p.parse_args()
     shipped, candidate = load_model(args.shipped), load_model(args.candidate)
     size = int(shipped.info.get("size", 128))
@@ -91,7 +95,8 @@ def main() -> None:
     ships, why = ship_decision(differences)
     lines = [f"Command: `python benchmarks/ship_test.py --candidate {args.candidate}"
              f"{' --shipped ' + args.shipped if args.shipped else ''} --count {args.count} --v2-count "
-             f"{args.v2_count}`; shipped: {shipped.info}; candidate: {candidate.info}. Average map RMSE per "
+             f"{args.v2_count}{' --section ' + args.section if args.section != 'ship-test' else ''}`; "
+             f"shipped: {shipped.info}; candidate: {candidate.info}. Average map RMSE per "
              "material on exact-rendered inputs; difference = candidate - shipped, mean +- 1.96 s.e.", "",
              "| set | materials | shipped | candidate | paired difference | candidate better on |",
              "|---|---|---|---|---|---|"]
@@ -100,9 +105,9 @@ def main() -> None:
         lines.append(f"| {key} | {n} | {float(s['shipped'].mean()):.4f} | {float(s['candidate'].mean()):.4f} | "
                      f"{mean:+.4f} +- {half:.4f} | {int((differences[key] < 0).sum())} of {n} |")
     lines += ["", f"Decision: **{'ship' if ships else 'keep the shipped model'}** ({why})."]
-    text = "## Ship test: a candidate model against the shipped one, paired per material\n\n" + "\n".join(lines)
+    text = f"## Ship test: {args.title}, paired per material\n\n" + "\n".join(lines)
     print(text)
-    write_section(ROOT / "BENCHMARKS.md", "ship-test", text)
+    write_section(ROOT / "BENCHMARKS.md", args.section, text)
 
 
 if __name__ == "__main__":
