@@ -109,7 +109,8 @@ def main() -> None:
                    help="runs whose points are listed beside, not fitted")
     p.add_argument("--bootstrap", type=int, default=1000)
     p.add_argument("--samples-per-second", type=float, default=None)
-    p.add_argument("--annealed", nargs="*", default=["runs/shipped:11000", "runs/shipped_v2:24000", "runs/shipped_v2:40000"],
+    p.add_argument("--annealed", nargs="*",
+                   default=["runs/shipped:11000", "runs/shipped_v2:24000", "runs/shipped_v2:40000"],
                    help="RUN:STEP where the run's learning rate had decayed to 0 (module docstring)")
     args = p.parse_args()
     steps, err, config = read_curve(args.run)

@@ -136,7 +136,7 @@ def fit_render_gap(maps: torch.Tensor, exact: torch.Tensor, pattern: torch.Tenso
         opt.step()
         schedule.step()
         if progress is not None:
-            progress(step + 1, float(loss))
+            progress(step + 1, loss.item())
     return model.eval()
 
 
