@@ -1,4 +1,5 @@
-"""The paired ship test (benchmarks/ship_test.py) and ``metrics.paired_difference`` on cases with a
+"""The paired ship test (benchmarks/ship_test.py), ``metrics.paired_difference`` and bench_model's
+capture re-render error on cases with a
 known answer."""
 
 import sys
@@ -61,3 +62,23 @@ def test_a_candidate_worse_on_one_generator_beyond_its_interval_does_not_ship():
     # the pooled held-out mean is better, but v2 is worse on every material
     ships, why = decision([-0.05, -0.04, -0.06, -0.05], [0.010, 0.011, 0.012], [-0.01, -0.02])
     assert not ships and HELD_OUT[1] in why
+
+
+def test_the_capture_re_render_error_is_zero_for_the_images_own_maps_and_grows_with_a_wrong_map():
+    from types import SimpleNamespace
+
+    from bench_model import capture_rerender_error
+
+    from ltcrender.geometry import CaptureSetup
+    from reconstruct import procedural
+    from reconstruct.evaluation import render_images
+
+    maps = procedural.generate_batch([700_000_000, 700_000_001], 16)
+    model = SimpleNamespace(pattern=torch.rand(3, 16, 16, generator=torch.Generator().manual_seed(0)),
+                            setup=CaptureSetup(), pattern_kind="learned")
+    images = render_images(maps, model.pattern, model.setup, "ltc", kind="learned")
+    assert capture_rerender_error(maps, images, model) < 1e-6
+    darker = maps.clone()
+    darker[:, 3:6] *= 0.5
+    darker[:, 7:10] *= 0.5
+    assert capture_rerender_error(darker, images, model) > 0.1
