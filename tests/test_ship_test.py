@@ -1,6 +1,5 @@
 """The paired ship test (benchmarks/ship_test.py), ``metrics.paired_difference`` and bench_model's
-capture re-render error on cases with a
-known answer."""
+capture re-render error on cases with a known answer."""
 
 import sys
 from pathlib import Path
