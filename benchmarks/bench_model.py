@@ -38,6 +38,7 @@ from ltcrender.exact import render_point_light  # noqa: E402
 from reconstruct import baselines, load_model, outside_set, procedural  # noqa: E402
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
+from reconstruct.identifiability import relative_image_error  # noqa: E402
 from reconstruct.metal_ambiguity import metal_mask  # noqa: E402
 from reconstruct.metrics import image_rmse, map_rmse  # noqa: E402
 
@@ -105,8 +106,7 @@ def capture_rerender_error(pred: torch.Tensor, images: torch.Tensor, model) -> f
     (LTC) render under the model's own capture against the exact-rendered inputs ``images``
     (issue 15's capture re-render target; the truth's figure is the online renderer's own error)."""
     rendered = render_images(pred, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
-    error = (rendered - images).flatten(1).norm(dim=1) / images.flatten(1).norm(dim=1).clamp_min(1e-30)
-    return float(error.mean())
+    return float(relative_image_error(rendered, images).mean())
 
 
 def row(name: str, pred: torch.Tensor, maps: torch.Tensor, setup, model=None,

@@ -27,7 +27,13 @@ from benchmarks_md import write_section
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench_model import MEAN_MAPS_MATERIALS, PIXEL_GROUPS, exact_inputs, pixel_group_rmse  # noqa: E402
+from bench_model import (  # noqa: E402
+    MEAN_MAPS_MATERIALS,
+    PIXEL_GROUPS,
+    exact_inputs,
+    per_material_average,
+    pixel_group_rmse,
+)
 
 from reconstruct import baselines, load_model, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
@@ -50,8 +56,7 @@ def score_run(run: Path, count: int, cache: Path) -> dict:
     exact, _ = exact_inputs(model, maps, seeds, cache)
     pred = predict_batched(model, exact)
     groups = pixel_group_rmse(pred, maps)
-    per_material = {"all": torch.tensor([map_rmse(pred[k:k + 1], maps[k:k + 1])["average"] for k in range(count)],
-                                        dtype=torch.float64)}
+    per_material = {"all": per_material_average(pred, maps)}
     present = [pixel_group_rmse(pred[k:k + 1], maps[k:k + 1]) for k in range(count)]
     for name in PIXEL_GROUPS:
         per_material[name] = torch.tensor([group_average(g[name]) if name in g else float("nan") for g in present],

@@ -60,8 +60,9 @@ def ship_decision(differences: dict[str, torch.Tensor]) -> tuple[bool, str]:
         return mean, half_width
 
     held_mean, held_half = interval(torch.cat([differences[k] for k in HELD_OUT]))
-    outside_mean, _ = interval(differences[OUTSIDE])
-    worse = [k for k, d in differences.items() if interval(d)[0] - interval(d)[1] > 0]
+    intervals = {k: interval(d) for k, d in differences.items()}
+    outside_mean = intervals[OUTSIDE][0]
+    worse = [k for k, (mean, half_width) in intervals.items() if mean - half_width > 0]
     ships = held_mean < 0 and outside_mean < 0 and not worse
     why = (f"held-out {held_mean:+.4f} +- {held_half:.4f} ({'beyond' if held_mean + held_half < 0 else 'within'} "
            f"its 95 % interval), outside set {outside_mean:+.4f}"

@@ -96,7 +96,7 @@ from .exact_pool import load_pool, pool_indices, render_material
 from .metrics import map_rmse
 from .model import CHECKPOINT_FORMAT, ReconstructionModel, safe_load, safe_save
 from .network import PatchCritic, SVBRDFNet
-from .render_gap import capture_key, load_render_gap
+from .render_gap import capture_key, load_render_gap, probe_images
 from .run_log import CSV_FIELDS, VALIDATION_FIELDS, RunLog
 from .staging import Staging, resolve_device
 
@@ -255,15 +255,16 @@ class Trainer:
 
     def render_online(self, maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
         """:meth:`render`, or with ``render_gap`` the LTC render corrected towards the exact one by the
-        gap model (loaded and checked against this run's capture on the first call; the pattern is
-        held there, so the image carries no gradient to it)."""
+        gap model (loaded and checked against this run's capture on the first call, once: the pattern
+        and the setup are held, so the image carries no gradient to the pattern either)."""
         if not self.config.render_gap:
             return self.render(maps, pattern, setup)
         if self.gap_model is None:
             self.gap_model = load_render_gap(self.config.render_gap)
             if self.gap_model.capture != capture_key(self.current_pattern(), self.setup):
                 raise InputError(f"render_gap {self.config.render_gap}: fitted under another pattern or setup")
-        return self.gap_model.apply_to(maps, self.staging.to_host(pattern).detach(), setup)
+        with torch.no_grad():
+            return self.gap_model.correct(maps, probe_images(maps, self.staging.to_host(pattern), setup))
 
     def autocast(self):
         """bf16 autocast around the network's forward when ``amp`` is on (CUDA only), else nothing."""
