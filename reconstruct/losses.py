@@ -32,10 +32,20 @@ Rendering loss (``render_loss_weight`` in the trainer, 0 by default)
     difference of ``transform_input`` (the log transform of :mod:`reconstruct.network`), so the
     screen's mirror highlight does not outweigh the diffuse level. It asks the prediction to
     explain the input, where the map terms ask it to match the maps.
+
+Relighting loss (``relight_loss_weight`` in the trainer, 0 by default)
+    The predicted and the true maps under a few random point lights (:func:`random_point_lights`,
+    rendered by ``ltcrender.torch_point``, seen from the capture camera), compared as the
+    rendering loss compares them. The capture pattern lights the sample from one fixed screen; a
+    map error that this light hides (a tilt along the screen's edge, a roughness traded against a
+    specular level) shows under a light from elsewhere, which is what a renderer using the maps
+    will do. It is the rendering loss of Deschaintre et al. 2018 (random lights; the view stays
+    the capture's).
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from ltcrender.geometry import CaptureSetup
@@ -62,6 +72,14 @@ MAP_L2_WEIGHT = 3.0
 LOSS_BALANCES = ("none", "log")
 # Below an error of this size a map's weight under "log" stops growing (1/floor at most).
 LOG_BALANCE_FLOOR = 1e-3
+# The relighting loss's lights: elevation above the sample's plane (uniform in degrees), distance
+# from its centre in units of the screen's height h, and the irradiance they give at that centre
+# (a white Lambertian surface there then shows 1 / pi). From grazing enough to show the normals'
+# relief to overhead; bench_model's novel lights (40 to 90 degrees) and svbrdf-run's relit views
+# (20 to 90) lie inside.
+RELIGHT_ELEVATION_DEG = (15.0, 90.0)
+RELIGHT_DISTANCE = (0.7, 1.4)
+RELIGHT_IRRADIANCE = 1.0
 
 
 def map_terms(pred: torch.Tensor, target: torch.Tensor, normal_loss: str = "l1",
@@ -129,6 +147,38 @@ def rendering_loss(pred: torch.Tensor, target: torch.Tensor, pattern: torch.Tens
     image = transform_input(render_for_loss(pred, pattern, setup), input_scale)
     loss = (image - reference).abs().mean()
     return loss if staging is None else staging.to_device(loss)
+
+
+def random_point_lights(rng: np.random.Generator, batch: int, count: int,
+                        setup: CaptureSetup) -> tuple[torch.Tensor, torch.Tensor]:
+    """``count`` random point lights for each of ``batch`` materials, drawn from ``rng``:
+    ``(positions [batch, count, 3], intensities [batch, count])``, float64. Azimuth uniform,
+    elevation uniform in :data:`RELIGHT_ELEVATION_DEG`, distance from the sample's centre
+    uniform in :data:`RELIGHT_DISTANCE` times ``setup.h``; each intensity gives the irradiance
+    :data:`RELIGHT_IRRADIANCE` at the centre (``E = I sin(elevation) / d^2``)."""
+    azimuth = rng.uniform(0.0, 2.0 * np.pi, (batch, count))
+    elevation = np.radians(rng.uniform(*RELIGHT_ELEVATION_DEG, (batch, count)))
+    distance = rng.uniform(*RELIGHT_DISTANCE, (batch, count)) * float(setup.h)
+    direction = np.stack([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                          np.sin(elevation)], axis=-1)
+    intensity = RELIGHT_IRRADIANCE * distance ** 2 / direction[..., 2]
+    return torch.from_numpy(distance[..., None] * direction), torch.from_numpy(intensity)
+
+
+def relight_loss(pred: torch.Tensor, target: torch.Tensor, positions: torch.Tensor, intensities: torch.Tensor,
+                 setup: CaptureSetup, input_scale: float = DEFAULT_INPUT_SCALE) -> torch.Tensor:
+    """Mean absolute difference of ``transform_input`` of ``pred`` and ``target`` (``[B, 10, H,
+    W]``) rendered under point lights (``positions [B, K, 3]``, ``intensities [B, K]``, as
+    :func:`random_point_lights` draws them) by ``ltcrender.torch_point`` on their device
+    (module docstring); differentiable in ``pred``."""
+    from ltcrender.torch_point import render_point_lights_torch
+
+    if pred.shape != target.shape:
+        raise ValueError(f"pred {tuple(pred.shape)} and target {tuple(target.shape)} differ in shape")
+    with torch.no_grad():
+        reference = transform_input(render_point_lights_torch(target, positions, intensities, setup), input_scale)
+    image = transform_input(render_point_lights_torch(pred, positions, intensities, setup), input_scale)
+    return (image - reference).abs().mean()
 
 
 def map_l1(pred: torch.Tensor, target: torch.Tensor) -> dict[str, torch.Tensor]:

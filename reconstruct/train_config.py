@@ -68,6 +68,8 @@ class TrainConfig:
     map_loss: str = "l1"  # or "l2" (losses.MAP_L2_WEIGHT * squared error of diffuse, roughness, specular)
     loss_balance: str = "none"  # or "log": each map's term divided by its current size (losses.py)
     render_loss_weight: float = 0.0  # > 0: add the rendering loss under the capture pattern (losses.py)
+    relight_loss_weight: float = 0.0  # > 0: add the relighting loss under random point lights (losses.py)
+    relight_lights: int = 3  # point lights per material for the relighting loss
     critic: bool = True
     noise: float = 0.01  # sensor noise, relative standard deviation of the input image
     # > 0: this share of each batch's samples are drawn from `exact_pool` (svbrdf-exact-pool's
@@ -171,6 +173,10 @@ class TrainConfig:
         if self.render_loss_weight and self.pattern == "point":
             raise InputError("config: render_loss_weight needs a screen pattern; the point light is rendered "
                              "by a renderer without map gradients")
+        if not self.relight_loss_weight >= 0:
+            raise InputError(f"config: relight_loss_weight must be >= 0, got {self.relight_loss_weight!r}")
+        if isinstance(self.relight_lights, bool) or not isinstance(self.relight_lights, int) or self.relight_lights < 1:
+            raise InputError(f"config: relight_lights must be an integer >= 1, got {self.relight_lights!r}")
         _check_choice("loss_balance", self.loss_balance, losses.LOSS_BALANCES)
         _check_choice("map_loss", self.map_loss, losses.MAP_LOSSES)
         _check_choice("normal_loss", self.normal_loss, losses.NORMAL_LOSSES)
@@ -189,6 +195,8 @@ class TrainConfig:
                                  "leave it out, and the trainer sets it to the crop")
             if self.render_loss_weight:
                 raise InputError("config: render_loss_weight renders whole samples; it does not take crop")
+            if self.relight_loss_weight:
+                raise InputError("config: relight_loss_weight renders whole samples; it does not take crop")
         try:
             SVBRDFNet(**self.network)
         except (TypeError, ValueError) as exc:

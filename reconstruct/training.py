@@ -356,6 +356,14 @@ class Trainer:
             total = total + c.render_loss_weight * rendering
             terms["render"] = rendering.item()
             terms["total"] = total.item()
+        if c.relight_loss_weight:
+            setup = self.step_setup(step)  # lights a pure function of (seed, step, rank): resume stays exact
+            lights = losses.random_point_lights(np.random.default_rng((c.seed, step, self.rank, 13)), len(pred),
+                                                c.relight_lights, setup)
+            relighting = losses.relight_loss(pred, maps, *lights, setup, self.net.input_scale)
+            total = total + c.relight_loss_weight * relighting
+            terms["relight"] = relighting.item()
+            terms["total"] = total.item()
         self.opt_net.zero_grad(set_to_none=True)
         if self.opt_pattern:
             self.opt_pattern.zero_grad(set_to_none=True)
@@ -377,7 +385,7 @@ class Trainer:
         self.step += 1
         return {"step": self.step, "loss": terms["total"], "pixel": terms["pixel"],
                 "adversarial": terms.get("adversarial", 0.0), "critic": logs["critic"],
-                "render": terms.get("render", 0.0)}
+                "render": terms.get("render", 0.0), "relight": terms.get("relight", 0.0)}
 
     @torch.no_grad()
     def average_weights(self) -> None:

@@ -102,7 +102,7 @@ def test_a_cropped_run_trains_on_windows_validates_whole_and_resumes_exactly(tmp
 @pytest.mark.parametrize("bad, message", [
     ({"crop": 32}, "crop"), ({"crop": 8}, "crop"),
     ({"network": {**TINY_NET, "attention_window": 8}}, "attention_window"),
-    ({"render_loss_weight": 1.0}, "crop"),
+    ({"render_loss_weight": 1.0}, "crop"), ({"relight_loss_weight": 1.0}, "crop"),
 ])
 def test_bad_crop_settings_are_input_errors(tmp_path, bad, message):
     with pytest.raises(InputError, match=message):

@@ -335,12 +335,13 @@ def test_data_workers_is_the_former_name_of_workers(tmp_path):
 def test_every_lever_on_trains_and_logs_the_rendering_loss(tmp_path):
     network = {**TINY_NET, "normal_output": "height", "upsample_init": "icnr", "global_track": True}
     config = tiny_config(tmp_path, 2, network=network, channels_last=True, loss_balance="log",
-                         map_loss="l2", render_loss_weight=0.5, critic=False)
+                         map_loss="l2", render_loss_weight=0.5, relight_loss_weight=0.5, critic=False)
     trainer = training.Trainer(config)
     before = {k: v.clone() for k, v in trainer.net.state_dict().items()}
     assert trainer.net.intro.weight.is_contiguous(memory_format=torch.channels_last)
     rows = [trainer.train_step() for _ in range(2)]
     assert all(math.isfinite(r["loss"]) and r["render"] > 0 for r in rows)
+    assert all(r["relight"] > 0 for r in rows)
     assert all(not torch.equal(before[k], v) for k, v in trainer.net.state_dict().items()
                if k.startswith(("global_in", "intro", "ending")))
     assert math.isfinite(trainer.validate()["average"])
@@ -374,6 +375,7 @@ def test_families_choose_the_training_materials(tmp_path):
     ({"workers": -1}, "workers"), ({"data_workers": -1}, "workers"),
     ({"render_loss_weight": -1.0}, "render_loss_weight"),
     ({"render_loss_weight": 1.0, "pattern": "point"}, "render_loss_weight"),
+    ({"relight_loss_weight": -1.0}, "relight_loss_weight"), ({"relight_lights": 0}, "relight_lights"),
     ({"loss_balance": "equal"}, "loss_balance"), ({"network": {"normal_output": "free"}}, "normal_output"),
     ({"map_loss": "huber"}, "map_loss"),
 ])
