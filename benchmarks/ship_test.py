@@ -13,7 +13,9 @@ generators taken together and on the outside set, and no set shows it worse beyo
 Whether the held-out gain is itself beyond its interval is printed beside the decision. This replaces
 comparing two unpaired averages on 24 materials: those moved by about 0.002 from one checkpoint to the
 next, while most of the spread between materials is shared by the two models and cancels in the
-pairs. Writes the section <!-- ship-test:begin --> ... <!-- ship-test:end --> of BENCHMARKS.md.
+pairs. Beside the decision, and not part of it, the same pairs for the re-render error under
+bench_model's three novel point lights (``bench_model.relight_rmse`` per material). Writes the
+section <!-- ship-test:begin --> ... <!-- ship-test:end --> of BENCHMARKS.md.
 
     python benchmarks/ship_test.py --candidate PATH [--shipped PATH] [--count 48] [--v2-count 24]
                                    [--section ship-test] [--title TEXT]
@@ -31,7 +33,7 @@ from benchmarks_md import write_section
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench_model import exact_inputs, per_material_average  # noqa: E402
+from bench_model import exact_inputs, per_material_average, relight_rmse  # noqa: E402
 
 from reconstruct import load_model, outside_set, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
@@ -50,6 +52,23 @@ def material_sets(count: int, v2_count: int, size: int) -> dict[str, tuple[list,
     return {HELD_OUT[0]: (seeds, procedural.generate_batch(seeds, size)),
             HELD_OUT[1]: ([f"{seed} (v2)" for seed, _ in v2], torch.stack([m for _, m in v2])),
             OUTSIDE: (names, outside)}
+
+
+def per_material_relight(pred: torch.Tensor, maps: torch.Tensor, setup) -> torch.Tensor:
+    """``[B]`` float64: each material's re-render RMSE under the novel point lights."""
+    return torch.tensor([relight_rmse(pred[k:k + 1], maps[k:k + 1], setup) for k in range(len(maps))],
+                        dtype=torch.float64)
+
+
+def paired_rows(scores: dict[str, dict[str, torch.Tensor]]) -> list[str]:
+    """Table rows: per set its size, both means, the paired difference and where the candidate is lower."""
+    rows = []
+    for key, s in scores.items():
+        mean, half, n = paired_difference(s["shipped"], s["candidate"])
+        better = int((s["candidate"] < s["shipped"]).sum())
+        rows.append(f"| {key} | {n} | {float(s['shipped'].mean()):.4f} | {float(s['candidate'].mean()):.4f} | "
+                    f"{mean:+.4f} +- {half:.4f} | {better} of {n} |")
+    return rows
 
 
 def ship_decision(differences: dict[str, torch.Tensor]) -> tuple[bool, str]:
@@ -87,11 +106,14 @@ def main() -> None:
         raise SystemExit(f"the models' sizes differ: {size} and {candidate.info.get('size')}")
     sets = material_sets(args.count, args.v2_count, size)
     scores: dict[str, dict[str, torch.Tensor]] = {}
+    relit: dict[str, dict[str, torch.Tensor]] = {}
     for key, (names, maps) in sets.items():
-        scores[key] = {}
+        scores[key], relit[key] = {}, {}
         for label, model in (("shipped", shipped), ("candidate", candidate)):
             images, _ = exact_inputs(model, maps, names, Path(args.cache))
-            scores[key][label] = per_material_average(predict_batched(model, images), maps)
+            pred = predict_batched(model, images)
+            scores[key][label] = per_material_average(pred, maps)
+            relit[key][label] = per_material_relight(pred, maps, model.setup)
     differences = {k: s["candidate"] - s["shipped"] for k, s in scores.items()}
     ships, why = ship_decision(differences)
     lines = [f"Command: `python benchmarks/ship_test.py --candidate {args.candidate}"
@@ -101,11 +123,12 @@ def main() -> None:
              "material on exact-rendered inputs; difference = candidate - shipped, mean +- 1.96 s.e.", "",
              "| set | materials | shipped | candidate | paired difference | candidate better on |",
              "|---|---|---|---|---|---|"]
-    for key, s in scores.items():
-        mean, half, n = paired_difference(s["shipped"], s["candidate"])
-        lines.append(f"| {key} | {n} | {float(s['shipped'].mean()):.4f} | {float(s['candidate'].mean()):.4f} | "
-                     f"{mean:+.4f} +- {half:.4f} | {int((differences[key] < 0).sum())} of {n} |")
-    lines += ["", f"Decision: **{'ship' if ships else 'keep the shipped model'}** ({why})."]
+    lines += paired_rows(scores)
+    lines += ["", f"Decision: **{'ship' if ships else 'keep the shipped model'}** ({why}).", "",
+              "Not part of the decision: the re-render RMSE under bench_model's three novel point lights, per "
+              "material, paired the same way:", "",
+              "| set | materials | shipped | candidate | paired difference | candidate lower on |",
+              "|---|---|---|---|---|---|", *paired_rows(relit)]
     text = f"## Ship test: {args.title}, paired per material\n\n" + "\n".join(lines)
     print(text)
     write_section(ROOT / "BENCHMARKS.md", args.section, text)

@@ -9,7 +9,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from ship_test import HELD_OUT, OUTSIDE, ship_decision  # noqa: E402
+from ship_test import HELD_OUT, OUTSIDE, paired_rows, per_material_relight, ship_decision  # noqa: E402
 
 from reconstruct.metrics import paired_difference  # noqa: E402
 
@@ -81,3 +81,21 @@ def test_the_capture_re_render_error_is_zero_for_the_images_own_maps_and_grows_w
     darker[:, 3:6] *= 0.5
     darker[:, 7:10] *= 0.5
     assert capture_rerender_error(darker, images, model) > 0.1
+
+
+def test_paired_rows_count_where_the_candidate_is_lower():
+    scores = {"a": {"shipped": torch.tensor([0.2, 0.1, 0.3], dtype=torch.float64),
+                    "candidate": torch.tensor([0.1, 0.2, 0.25], dtype=torch.float64)}}
+    (row,) = paired_rows(scores)
+    assert row.startswith("| a | 3 | 0.2000 | 0.1833 | -0.0167 +- ") and row.endswith("| 2 of 3 |")
+
+
+def test_novel_light_errors_per_material_are_zero_for_the_truth_and_positive_for_a_wrong_one():
+    from ltcrender.geometry import CaptureSetup
+    from reconstruct import procedural
+
+    maps = procedural.generate_batch(procedural.test_seeds(2), 16)
+    wrong = maps.clone()
+    wrong[1, 3:6] = (wrong[1, 3:6] * 0.5).clamp(0, 1)
+    errors = per_material_relight(wrong, maps, CaptureSetup())
+    assert errors.shape == (2,) and errors[0] == 0 and errors[1] > 0.01
