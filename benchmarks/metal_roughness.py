@@ -2,7 +2,9 @@
 (exact inputs, cached as bench_model caches them), its metal pixels binned by their true roughness.
 Per bin: the share of the pixels, the share of the set's squared map error (all four maps, encoded),
 the diffuse and specular RMSE, and the share of pixels the model takes for a metal (its specular
-above its diffuse, channel means); then the materials holding the most of the error. Writes the
+above its diffuse, channel means); then the materials holding the most of the error, each also
+from its online (LTC) render: where the two renders differ by a few per cent, the decision can
+flip with the renderer. Writes the
 section <!-- metal-roughness:begin --> ... <!-- metal-roughness:end --> of BENCHMARKS.md.
 
     python benchmarks/metal_roughness.py [--model PATH] [--count 48] [--cache /tmp/bench_cache]
@@ -26,6 +28,7 @@ from reconstruct import load_model, procedural  # noqa: E402
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
 from reconstruct.metal_ambiguity import metal_mask  # noqa: E402
+from reconstruct.metrics import map_rmse  # noqa: E402
 
 # Roughness bins; 0.7 and 0.85 are where benchmarks/metal_ambiguity.py's best dielectric comes
 # within about 2.5 % and 0.5 % of a uniform metal's exact render under the shipped pattern.
@@ -88,15 +91,25 @@ def main() -> None:
     err = squared_errors(pred, maps)
     per_material = err.flatten(1).sum(dim=1) / err.sum()
     metal = metal_mask(maps)
-    lines += ["", f"The {TOP_MATERIALS} materials holding the most of the set's squared error:", "",
-              "| material | share of squared error | metal pixels | their mean roughness | taken for a metal |",
-              "|---|---|---|---|---|"]
+    lines += ["", f"The {TOP_MATERIALS} materials holding the most of the set's squared error, from the exact "
+              "render and from the online (LTC) one (relative RMSE between the two renders):", "",
+              "| material | share of squared error | metal pixels | their mean roughness | taken for a metal, exact "
+              "/ LTC input | average map RMSE, exact / LTC input | LTC against exact render |",
+              "|---|---|---|---|---|---|---|"]
+    from ltcrender import render
+
     for k in torch.argsort(per_material, descending=True)[:TOP_MATERIALS].tolist():
         m = metal[k:k + 1]
+        ltc = render(maps[k:k + 1], model.pattern, model.setup)
+        pred_ltc = predict_batched(model, ltc)
         rough = f"{float(maps[k:k + 1, 6:7][m].mean()):.2f}" if m.any() else "-"
-        taken = f"{100 * float(taken_for_metal(pred[k:k + 1])[m].float().mean()):.0f} %" if m.any() else "-"
+        both = (pred[k:k + 1], pred_ltc)
+        taken = (" / ".join(f"{100 * float(taken_for_metal(q)[m].float().mean()):.0f} %" for q in both)
+                 if m.any() else "-")
+        scores = " / ".join(f"{map_rmse(q, maps[k:k + 1])['average']:.4f}" for q in both)
+        gap = float((ltc - images[k:k + 1]).pow(2).mean().sqrt() / images[k:k + 1].mean())
         lines.append(f"| {seeds[k]} | {100 * float(per_material[k]):.1f} % | {100 * float(m.float().mean()):.0f} % | "
-                     f"{rough} | {taken} |")
+                     f"{rough} | {taken} | {scores} | {100 * gap:.1f} % |")
     text = "## Metal errors by roughness (`benchmarks/metal_roughness.py`)\n\n" + "\n".join(lines)
     print(text)
     write_section(ROOT / "BENCHMARKS.md", "metal-roughness", text)
