@@ -122,6 +122,17 @@ def test_resume_repeats_the_uninterrupted_run(tmp_path):
     assert torch.equal(a.current_pattern(), b.current_pattern())
 
 
+def test_resume_is_exact_with_the_relighting_loss(tmp_path):
+    """Its lights are drawn from (seed, step, rank): a resumed run repeats the straight one."""
+    a = training.train(tiny_config(tmp_path / "straight", 4, relight_loss_weight=0.5, critic=False))
+    training.train(tiny_config(tmp_path / "resumed", 2, relight_loss_weight=0.5, critic=False))
+    b = training.train(tiny_config(tmp_path / "resumed", 4, relight_loss_weight=0.5, critic=False), resume=True)
+    for key, value in a.net.state_dict().items():
+        assert torch.equal(value, b.net.state_dict()[key]), key
+    without = training.train(tiny_config(tmp_path / "without", 4, critic=False))
+    assert any(not torch.equal(v, without.net.state_dict()[k]) for k, v in a.net.state_dict().items())
+
+
 def test_a_time_limit_stops_on_a_scored_checkpoint_and_resume_finishes_the_same_run(tmp_path):
     straight, limited = tmp_path / "straight", tmp_path / "limited"
     a = training.train(tiny_config(straight, 4, val_every=10, checkpoint_every=10))
