@@ -24,6 +24,8 @@ sys.path.insert(0, str(ROOT))
 
 from bench_model import exact_inputs  # noqa: E402
 
+from ltcrender import render  # noqa: E402
+
 from reconstruct import load_model, procedural  # noqa: E402
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
@@ -96,8 +98,6 @@ def main() -> None:
               "| material | share of squared error | metal pixels | their mean roughness | taken for a metal, exact "
               "/ LTC input | average map RMSE, exact / LTC input | LTC against exact render |",
               "|---|---|---|---|---|---|---|"]
-    from ltcrender import render
-
     for k in torch.argsort(per_material, descending=True)[:TOP_MATERIALS].tolist():
         m = metal[k:k + 1]
         ltc = render(maps[k:k + 1], model.pattern, model.setup)
