@@ -25,7 +25,6 @@ sys.path.insert(0, str(ROOT))
 from bench_model import exact_inputs  # noqa: E402
 
 from ltcrender import render  # noqa: E402
-
 from reconstruct import load_model, procedural  # noqa: E402
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
