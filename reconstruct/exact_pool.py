@@ -20,6 +20,14 @@ Layout of a pool directory:
   float32}``; the maps are stored, not regenerated, so that a later change of the generator can
   never pair an image with other maps.
 
+Mixes (``exact_mix``): the exact render is a sum over the screen *per texel* (no shadows, no
+interreflection), so a pixel's value depends on its own texel's maps and place alone. A material
+made of two pool materials by a hard mask therefore has, exactly, the image made of their two
+images by the same mask. :func:`pool_mixes` draws such masks (half-planes and thresholded smooth
+fields), so that a pool of N materials yields new exact samples at every step: a network trained
+on the same N exact renders hundreds of times otherwise learns them by heart
+(``benchmarks/pool_memorization.py``).
+
 Renders use the exact renderer's automatic supersampling clamped at :data:`SUPERSAMPLE_MAX`
 (the midpoint rule's error falls as 1/SS^2: on training material 700000006, r_min = 0.05, SS = 2
 was 0.24 % off the automatic SS = 5, a tenth of the LTC renderer's error, in 14 s against 77 s;
@@ -31,6 +39,7 @@ tuning materials.
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -48,6 +57,9 @@ from . import procedural
 SUPERSAMPLE_MAX = 2
 DEFAULT_SEED_START = 700_000_000  # training range; bench_refine's tuning materials start at 500_000_000
 CAPTURE_FILE = "capture.pt"
+MIX_CELLS = (2, 6)  # the smooth mask field's coarse grid, cells a side (inclusive range)
+MIX_QUANTILE = (0.25, 0.75)  # the share of a mixed sample its partner takes, range
+MIX_CENTRE = (0.25, 0.75)  # a half-plane's edge passes through a point of this central square
 PATTERN_TOLERANCE = 1e-6  # a pool's pattern against a run's: the same logits through the same sigmoid
 
 
@@ -155,3 +167,49 @@ def pool_indices(seed: int, step: int, rank: int, batch: int, fraction: float, p
     count = round(fraction * batch)
     g = torch.Generator().manual_seed(hash((seed, step, rank, 13)) & 0x7FFFFFFF)
     return torch.randint(pool_size, (count,), generator=g)
+
+
+def mix_mask(generator: torch.Generator, size: int) -> torch.Tensor:
+    """A ``[size, size]`` bool mask with both values present: a half-plane whose edge passes through
+    the central square (:data:`MIX_CENTRE`) at a random angle, or a smooth random field (a
+    :data:`MIX_CELLS` grid, bilinear) above its random quantile (:data:`MIX_QUANTILE`); half each."""
+    g = generator
+    centre = (torch.arange(size, dtype=torch.float32) + 0.5) / size
+    y, x = centre[:, None], centre[None, :]
+    half_plane = bool(torch.rand((), generator=g) < 0.5)
+    angle = float(torch.rand((), generator=g)) * 2 * torch.pi
+    lo, hi = MIX_CENTRE
+    px, py = (lo + (hi - lo) * torch.rand(2, generator=g)).tolist()
+    cells = int(torch.randint(MIX_CELLS[0], MIX_CELLS[1] + 1, (), generator=g))
+    coarse = torch.randn(1, 1, cells, cells, generator=g)
+    q = MIX_QUANTILE[0] + (MIX_QUANTILE[1] - MIX_QUANTILE[0]) * float(torch.rand((), generator=g))
+    if half_plane:
+        return (x - px) * math.cos(angle) + (y - py) * math.sin(angle) > 0
+    field = torch.nn.functional.interpolate(coarse, size=(size, size), mode="bilinear", align_corners=False)[0, 0]
+    return field > torch.quantile(field, q)
+
+
+def pool_mixes(seed: int, step: int, rank: int, pooled: torch.Tensor, pool_size: int, size: int,
+               probability: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(partners [n] long, masks [n, 1, size, size] bool)`` for the ``n`` pool materials
+    ``pooled`` of ``step``'s batch: each is mixed with probability ``probability``, with a random
+    partner of the pool where its mask is set (:func:`mix_mask`); an unmixed one has itself as
+    partner and an empty mask. A pure function of (seed, step, rank, the pool's size)."""
+    n = len(pooled)
+    g = torch.Generator().manual_seed(hash((seed, step, rank, 17)) & 0x7FFFFFFF)
+    mixed = torch.rand(n, generator=g) < probability
+    partners = torch.where(mixed, torch.randint(pool_size, (n,), generator=g), pooled)
+    masks = torch.zeros(n, 1, size, size, dtype=torch.bool)
+    for k in range(n):
+        mask = mix_mask(g, size)  # drawn for every sample, so that one sample's draw never shifts another's
+        if mixed[k]:
+            masks[k, 0] = mask
+    return partners, masks
+
+
+def mixed_samples(pool: ExactPool, pooled: torch.Tensor, partners: torch.Tensor,
+                  masks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(maps [n, 10, S, S], images [n, 3, S, S])``: the pool materials ``pooled`` with their
+    partners' maps and exact images where ``masks`` is set (module docstring: still exact)."""
+    return (torch.where(masks, pool.maps[partners], pool.maps[pooled]),
+            torch.where(masks, pool.images[partners], pool.images[pooled]))

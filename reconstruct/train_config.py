@@ -77,6 +77,9 @@ class TrainConfig:
     # being rendered online (reconstruct/exact_pool.py)
     exact_fraction: float = 0.0
     exact_pool: str = ""
+    # > 0: each pool sample is, with this probability, two pool materials joined by a random mask,
+    # with their exact images joined by the same mask (still an exact render: reconstruct/exact_pool.py)
+    exact_mix: float = 0.0
     # a render gap model (svbrdf-fit-gap's file, reconstruct/render_gap.py): every online render is
     # corrected by it towards the exact renderer's, under the held pattern it was fitted for
     render_gap: str = ""
@@ -130,6 +133,10 @@ class TrainConfig:
                 raise InputError(f"config: {name} must be >= 0, got {getattr(self, name)!r}")
         if not 0 <= self.exact_fraction <= 1:
             raise InputError(f"config: exact_fraction must be in [0, 1], got {self.exact_fraction!r}")
+        if not 0 <= self.exact_mix <= 1:
+            raise InputError(f"config: exact_mix must be in [0, 1], got {self.exact_mix!r}")
+        if self.exact_mix and not self.exact_fraction:
+            raise InputError("config: exact_mix mixes the exact pool's samples: it needs exact_fraction")
         if self.exact_fraction:
             if not self.exact_pool:
                 raise InputError("config: exact_fraction needs exact_pool, the folder svbrdf-exact-pool made")

@@ -31,7 +31,10 @@ of being rendered online; which ones is a pure function of (seed, step, rank, th
 resume against the same pool repeats the run. The pool is loaded at the first step (after a
 resume's pattern is in place) and refused if it was made under another pattern, setup, size or
 generator mix; the pattern must not change (``pattern_lr = 0`` or a fixed pattern), nor the setup
-(no ``perturb``). The noise and the losses treat pooled samples as any other. ``val_exact = true``
+(no ``perturb``). ``exact_mix = P`` joins each pooled sample, with probability P, to a second pool
+material by a random mask, maps and exact images alike (still exact: the exact render is per
+texel; exact_pool.pool_mixes, also a pure function of seed, step and rank). The noise and the
+losses treat pooled samples as any other. ``val_exact = true``
 validates on the validation materials' exact renders as well (rendered once into the run folder,
 ``validation_exact.csv``): the online inputs' validation cannot see what the pool is for.
 
@@ -92,7 +95,7 @@ from svbrdf_base.fileio import output_folder
 from . import losses, patterns, procedural
 from .crops import crop_positions, crop_windows, take_crops
 from .data_loading import BatchLoader, BatchSpec, batch_materials, batch_seeds
-from .exact_pool import load_pool, pool_indices, render_material
+from .exact_pool import load_pool, mixed_samples, pool_indices, pool_mixes, render_material
 from .metrics import map_rmse
 from .model import CHECKPOINT_FORMAT, ReconstructionModel, safe_load, safe_save
 from .network import PatchCritic, SVBRDFNet
@@ -289,6 +292,15 @@ class Trainer:
             self.exact_pool = load_pool(c.exact_pool, self.current_pattern(), self.setup, c.size, c.families)
         return pool_indices(c.seed, step, self.rank, batch, c.exact_fraction, len(self.exact_pool))
 
+    def pool_samples(self, step: int, pooled: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(maps, exact images)`` of the pool materials ``pooled`` at ``step``, mixed in pairs by
+        ``exact_mix`` (exact_pool.pool_mixes)."""
+        c, pool = self.config, self.exact_pool
+        if not c.exact_mix:
+            return pool.maps[pooled], pool.images[pooled]
+        partners, masks = pool_mixes(c.seed, step, self.rank, pooled, len(pool), c.size, c.exact_mix)
+        return mixed_samples(pool, pooled, partners, masks)
+
     def set_learning_rates(self, step: int) -> None:
         factor = lr_factor(self.config, step)
         for opt, base in ((self.opt_net, self.config.lr), (self.opt_pattern, self.config.pattern_lr),
@@ -309,13 +321,13 @@ class Trainer:
         pooled = self.pool_indices(step, len(host_maps))
         n_pool = len(pooled)
         if n_pool:  # the batch's first samples: pool materials with their exact renders
-            host_maps = torch.cat([self.exact_pool.maps[pooled], host_maps[n_pool:]])
+            pool_maps, exact = self.pool_samples(step, pooled)
+            host_maps = torch.cat([pool_maps, host_maps[n_pool:]])
         # the oracle renders on the device, so its maps cross first; the OpenCL op renders host maps
         maps = self.staging.to_device(host_maps) if self.oracle else None
         rendered = (self.render_online((host_maps if maps is None else maps)[n_pool:], pattern, self.step_setup(step))
                     if n_pool < len(host_maps) else None)
         if n_pool:
-            exact = self.exact_pool.images[pooled]
             rendered = exact if rendered is None else torch.cat([exact.to(rendered.device), rendered])
         # noise where the image is made, so that it crosses to the device once at most
         image = self.add_noise(rendered, step)

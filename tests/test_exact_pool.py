@@ -135,3 +135,70 @@ def test_val_exact_validates_on_exact_renders_made_once(tmp_path):
     assert [r.split(",")[0] for r in (tmp_path / "validation_exact.csv").read_text().splitlines()[1:]] == ["2", "4"]
     with pytest.raises(InputError, match="val_exact"):
         tiny_config(tmp_path, 1, val_exact=True)  # a learned pattern that trains
+
+
+def test_a_mix_of_two_materials_renders_exactly_to_the_mix_of_their_renders():
+    # the exact renderer is a sum per texel: two materials joined by a mask render, exactly, to their
+    # images joined by that mask, which is what lets exact_mix make new exact samples from a pool
+    pattern, setup = small_pattern(), CaptureSetup()
+    maps = torch.stack([procedural.generate(seed, SIZE, "v2") for seed in SEEDS[:2]])
+    images = render_exact(maps, pattern, setup, supersample=2)
+    pool = exact_pool.ExactPool(SEEDS[:2], maps, images)
+    g = torch.Generator().manual_seed(3)
+    mask = exact_pool.mix_mask(g, SIZE)[None, None]
+    mixed_maps, mixed_images = exact_pool.mixed_samples(pool, torch.tensor([0]), torch.tensor([1]), mask)
+    direct = render_exact(mixed_maps, pattern, setup, supersample=2)
+    torch.testing.assert_close(mixed_images, direct, rtol=1e-6, atol=1e-7)
+    assert torch.equal(mixed_maps[0][:, ~mask[0, 0]], maps[0][:, ~mask[0, 0]])
+    assert torch.equal(mixed_maps[0][:, mask[0, 0]], maps[1][:, mask[0, 0]])
+    # the LTC renderer is per texel too, but it is not the image the pool holds
+    assert relative_rmse(render(mixed_maps, pattern, setup), direct) > 3e-3
+
+
+def test_mix_masks_take_both_materials_and_mixes_are_a_pure_function_of_seed_step_and_rank():
+    g = torch.Generator().manual_seed(0)
+    shares = []
+    for _ in range(200):
+        mask = exact_pool.mix_mask(g, 32)
+        assert mask.dtype == torch.bool and mask.shape == (32, 32)
+        shares.append(float(mask.float().mean()))
+    assert min(shares) > 0 and max(shares) < 1
+    assert 0.35 < sum(shares) / len(shares) < 0.65
+    pooled = torch.arange(8)
+    partners, masks = exact_pool.pool_mixes(0, 5, 0, pooled, 100, 16, 0.5)
+    again = exact_pool.pool_mixes(0, 5, 0, pooled, 100, 16, 0.5)
+    assert torch.equal(partners, again[0]) and torch.equal(masks, again[1])
+    assert not torch.equal(masks, exact_pool.pool_mixes(0, 6, 0, pooled, 100, 16, 0.5)[1])
+    mixed = masks.flatten(1).any(1)
+    assert torch.equal(partners[~mixed], pooled[~mixed])  # an unmixed sample is itself
+    none = exact_pool.pool_mixes(0, 5, 0, pooled, 100, 16, 0.0)
+    assert torch.equal(none[0], pooled) and not none[1].any()
+    every = exact_pool.pool_mixes(0, 5, 0, pooled, 100, 16, 1.0)[1]
+    assert every.flatten(1).any(1).all()
+    # one sample's draw does not depend on the probability of mixing the others
+    assert torch.equal(every[mixed], masks[mixed])
+
+
+def test_training_with_exact_mix_takes_mixed_pool_samples(tmp_path):
+    config = tiny_config(tmp_path / "run", 2, pattern="constant", noise=0.0, exact_fraction=1.0, exact_mix=1.0,
+                         exact_pool=str(tmp_path / "pool"), families="v2")
+    trainer = training.Trainer(config)
+    exact_pool.extend_pool(tmp_path / "pool", trainer.current_pattern(), trainer.setup, SEEDS, 16, "v2")
+    inputs = []
+    forward = trainer.net_train
+    trainer.net_train = lambda image, positions=None: (inputs.append(image.detach().clone()),
+                                                       forward(image, positions))[1]
+    trainer.train_step()
+    pool = trainer.exact_pool
+    picked = exact_pool.pool_indices(config.seed, 0, 0, 2, 1.0, 3)
+    partners, masks = exact_pool.pool_mixes(config.seed, 0, 0, picked, 3, 16, 1.0)
+    _, want = exact_pool.mixed_samples(pool, picked, partners, masks)
+    torch.testing.assert_close(inputs[0], want, rtol=0, atol=0)
+    trainer.close()
+
+
+def test_exact_mix_needs_the_pool_and_a_probability():
+    with pytest.raises(InputError, match="exact_mix"):
+        tiny_config("unused", 1, exact_mix=0.5, pattern="constant")
+    with pytest.raises(InputError, match="exact_mix"):
+        tiny_config("unused", 1, exact_mix=1.5, exact_fraction=0.5, exact_pool="p", pattern="constant")

@@ -1,0 +1,80 @@
+"""Does the network learn the exact pool by heart? A model's average map RMSE on pool materials it
+trained on against pool materials made after its run last loaded the pool: same generator, same
+seeds' range, same exact renderer and pattern, so the two groups differ only in whether the run
+saw them. A model from before the pool (the control) should score them alike.
+
+The split is the pool's size when the runs compared last loaded it (``--split``, the first that many
+materials by seed); ``--count`` materials of each group: evenly spaced below the split, the first
+ones above it. Each ``--models`` entry is ``LABEL=PATH``. Writes the section
+<!-- pool-memorization:begin --> ... <!-- pool-memorization:end --> of BENCHMARKS.md.
+
+    python benchmarks/pool_memorization.py --split 462 --models "step 24000=/tmp/m24000.pt" \\
+        "step 50316=/tmp/main_models/shipped_v2_50316.pt" [--pool runs/exact_pool_v2] [--count 120]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+from benchmarks_md import write_section
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bench_model import per_material_average  # noqa: E402
+
+from reconstruct import load_model  # noqa: E402
+from reconstruct.evaluation import predict_batched  # noqa: E402
+from reconstruct.exact_pool import load_pool_as_made  # noqa: E402
+
+
+def groups(pool_size: int, split: int, count: int) -> dict[str, list[int]]:
+    """Pool indices of the two groups: ``count`` evenly spaced below ``split``, the first ``count``
+    from ``split`` on."""
+    if not 0 < split < pool_size:
+        raise SystemExit(f"--split must be inside the pool (1 to {pool_size - 1}), got {split}")
+    below = torch.linspace(0, split - 1, min(count, split)).round().long().unique().tolist()
+    return {"trained on": below, "made later": list(range(split, min(pool_size, split + count)))}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--models", nargs="+", required=True, help="LABEL=PATH entries")
+    p.add_argument("--split", type=int, required=True, help="the pool's size when the runs last loaded it")
+    p.add_argument("--pool", default="runs/exact_pool_v2")
+    p.add_argument("--count", type=int, default=120)
+    args = p.parse_args()
+    pool, _, _ = load_pool_as_made(ROOT / args.pool)
+    index = groups(len(pool), args.split, args.count)
+    lines = [f"Command: `python benchmarks/pool_memorization.py --split {args.split} --count {args.count} "
+             f"--models {' '.join(repr(m) for m in args.models)}`; pool `{args.pool}` ({len(pool)} materials; "
+             f"group 'trained on': {len(index['trained on'])} of its first {args.split}, seeds "
+             f"{pool.seeds[index['trained on'][0]]}..{pool.seeds[index['trained on'][-1]]}; 'made later': "
+             f"{len(index['made later'])}, seeds {pool.seeds[index['made later'][0]]}.."
+             f"{pool.seeds[index['made later'][-1]]}). Average map RMSE per material on the pool's exact "
+             "renders (no noise), mean +- 1.96 s.e.; the gap is 'made later' - 'trained on' (two "
+             "independent groups).", "",
+             "| model | trained on | made later | gap |", "|---|---|---|---|"]
+    for entry in args.models:
+        label, _, path = entry.partition("=")
+        model = load_model(path)
+        scores = {}
+        for name, idx in index.items():
+            scores[name] = per_material_average(predict_batched(model, pool.images[idx]), pool.maps[idx])
+        a, b = scores["trained on"], scores["made later"]
+        gap = float(b.mean() - a.mean())
+        half = 1.96 * float((a.var() / len(a) + b.var() / len(b)).sqrt())
+        cells = [f"{float(s.mean()):.4f} +- "
+                 f"{1.96 * float(s.std() / len(s) ** 0.5):.4f}" for s in (a, b)]
+        lines.append(f"| {label} | {cells[0]} | {cells[1]} | {gap:+.4f} +- {half:.4f} |")
+        print(lines[-1], flush=True)
+    text = "## The exact pool: trained on, or made later (`benchmarks/pool_memorization.py`)\n\n" + "\n".join(lines)
+    print(text)
+    write_section(ROOT / "BENCHMARKS.md", "pool-memorization", text)
+
+
+if __name__ == "__main__":
+    main()
