@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from cli.common import Parser, Progress, non_negative_int, positive_int, run
 
@@ -13,6 +14,9 @@ EXAMPLE = """example:
       pattern and setup at its size (--model for another), one file each; run it again with a
       larger --count to extend the pool, or after an interruption to finish it. Then train with
       exact_pool = "runs/exact_pool" and exact_fraction = 0.5 (the pattern held: pattern_lr = 0).
+  svbrdf-exact-pool --out runs/exact_pool --count 500 --parts
+      the same, and first renders the albedo parts of materials made before the pool stored them
+      (exact_recolour uses them).
 """
 
 
@@ -27,6 +31,8 @@ def build_parser() -> Parser:
                    help="first training seed (default reconstruct.exact_pool.DEFAULT_SEED_START)")
     p.add_argument("--families", default="v2", help="the generator's family mix, as svbrdf-train's families "
                    "(default v2)")
+    p.add_argument("--parts", action="store_true", help="also render the albedo parts of the pool's materials "
+                   "made before the parts existed (for svbrdf-train's exact_recolour; new materials always get them)")
     return p
 
 
@@ -53,6 +59,16 @@ def main(argv: list[str] | None = None) -> int:
                 bar.append(Progress("exact renders", total, "materials"))
             bar[0].update(done)
 
+        if args.parts and (Path(args.out) / exact_pool.CAPTURE_FILE).exists():
+            parts_bar: list[Progress] = []
+
+            def parts_progress(done: int, total: int, seed: int, seconds: float) -> None:
+                if not parts_bar:
+                    parts_bar.append(Progress("albedo parts", total, "materials"))
+                parts_bar[0].update(done)
+
+            added = exact_pool.add_parts(args.out, parts_progress)
+            print(f"{args.out}: albedo parts rendered for {added} materials")
         size = int(model.info.get("size", 128))
         made = exact_pool.extend_pool(args.out, model.pattern, model.setup, range(start, start + args.count), size,
                                       args.families, progress)

@@ -15,6 +15,7 @@
  * not vectorise float3 code across work-items), and the SS sub-rows of a pattern row are summed
  * before the emission is applied (the emission is constant down a texel). Row sums are added to
  * the pixel's totals with Kahan compensation, so float renders of 4M+ samples stay accurate.
+ * render_exact_parts writes the three sums' images apart (the pixel is affine in kd and ks).
  * render_exact_scalar is the same sum written directly with brdf_cos, one sample at a time (slow;
  * for tests of the vector form).
  *
@@ -73,29 +74,24 @@ inline void store_rgb(__global real *out, int b, int p, int hw, real3 c)
     o[2 * hw] = c.z;
 }
 
-__kernel void render_exact(__global const real *svbrdf, __global const real *points,
-                           __global const real *geom, __global const real *emission, int batch,
-                           int height, int width, int hp, int wp, int ss, int wpad,
-                           __global real *out)
+/* The module comment's three sums at texel t (world point x), each per colour channel, and the
+ * pixel's scale intensity dA h_x: *diffuse = sum w cos_l E, *spec = sum w spec E,
+ * *spec_s = sum w spec S E. Returns 0 (sums unset) below the shading horizon or behind the screen,
+ * where the pixel is black. */
+inline int exact_sums(const Texel *t, real3 x, __global const real *geom, __global const real *emission,
+                      int hp, int wp, int ss, int wpad, real3 *diffuse, real3 *spec, real3 *spec_s,
+                      real *scale)
 {
-    int g = get_global_id(0);
-    int hw = height * width;
-    if (g >= batch * hw)
-        return;
-    int b = g / hw, p = g - b * hw;
-    Texel t = load_texel(svbrdf, b, p, hw);
-    real3 x = load3(points + 3 * p);
     real3 c0 = load3(geom), e1 = load3(geom + 3), e2 = load3(geom + 6);
     real3 v = normalize(load3(geom + 9) - x);
     real h_x = dot(load3(geom + 12), x - c0);
-    real cos_v = dot(t.n, v);
-    if (!(cos_v > (real)0 && h_x > (real)0)) { /* below the shading horizon, or behind the screen */
-        store_rgb(out, b, p, hw, (real3)(0, 0, 0));
-        return;
-    }
-    real ne = dot(t.n, e1), ve = dot(v, e1);
+    real cos_v = dot(t->n, v);
+    if (!(cos_v > (real)0 && h_x > (real)0))
+        return 0;
+    real3 n = t->n;
+    real ne = dot(n, e1), ve = dot(v, e1);
     real inv_cols = (real)1 / (real)(wp * ss), inv_rows = (real)1 / (real)(hp * ss);
-    realv alpha_v = (realv)(t.alpha), cos_v_v = (realv)(cos_v);
+    realv alpha_v = (realv)(t->alpha), cos_v_v = (realv)(cos_v);
     int blocks = wpad / BRDF_VECTOR_WIDTH;
     /* totals of  sum w cos_l E_c, sum w spec E_c, sum w spec S E_c  and their compensations */
     real tot[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, comp[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
@@ -108,17 +104,17 @@ __kernel void render_exact(__global const real *svbrdf, __global const real *poi
             for (int sb = 0; sb < ss; ++sb) {
                 real vrow = ((real)(i * ss + sb) + (real)0.5) * inv_rows;
                 real3 base = c0 + vrow * e2 - x; /* d = base + u e1 */
-                real nb = dot(t.n, base), vb = dot(v, base);
+                real nb = dot(n, base), vb = dot(v, base);
                 realv dx = base.x + u * e1.x, dy = base.y + u * e1.y, dz = base.z + u * e1.z;
                 realv inv_d = rsqrt(dx * dx + dy * dy + dz * dz);
                 realv cos_l = (nb + u * ne) * inv_d;
                 realv v_dot_l = (vb + u * ve) * inv_d;
                 realv w = inv_d * inv_d * inv_d;
-                realv spec = spec_cos_v(alpha_v, cos_v_v, cos_l, v_dot_l) * w;
+                realv spec_w = spec_cos_v(alpha_v, cos_v_v, cos_l, v_dot_l) * w;
                 realv schlick = schlick_weight_v(sqrt(fmax(((real)1 + v_dot_l) * (real)0.5, (real)0)));
                 gd += cos_l > (real)0 ? cos_l * w : (realv)(0);
-                gs += spec;
-                gw += spec * schlick;
+                gs += spec_w;
+                gw += spec_w * schlick;
             }
             realv er = vloadv(q, row), eg = vloadv(q, row + wpad), eb = vloadv(q, row + 2 * wpad);
             rd_r += gd * er; rd_g += gd * eg; rd_b += gd * eb;
@@ -135,11 +131,57 @@ __kernel void render_exact(__global const real *svbrdf, __global const real *poi
         kahan_add(&tot[7], &comp[7], sum_lanes(rw_g));
         kahan_add(&tot[8], &comp[8], sum_lanes(rw_b));
     }
-    real3 diffuse = (real3)(tot[0], tot[1], tot[2]);
-    real3 spec = (real3)(tot[3], tot[4], tot[5]);
-    real3 spec_s = (real3)(tot[6], tot[7], tot[8]);
+    *diffuse = (real3)(tot[0], tot[1], tot[2]);
+    *spec = (real3)(tot[3], tot[4], tot[5]);
+    *spec_s = (real3)(tot[6], tot[7], tot[8]);
+    *scale = geom[15] * h_x;
+    return 1;
+}
+
+__kernel void render_exact(__global const real *svbrdf, __global const real *points,
+                           __global const real *geom, __global const real *emission, int batch,
+                           int height, int width, int hp, int wp, int ss, int wpad,
+                           __global real *out)
+{
+    int g = get_global_id(0);
+    int hw = height * width;
+    if (g >= batch * hw)
+        return;
+    int b = g / hw, p = g - b * hw;
+    Texel t = load_texel(svbrdf, b, p, hw);
+    real3 diffuse, spec, spec_s;
+    real scale;
+    if (!exact_sums(&t, load3(points + 3 * p), geom, emission, hp, wp, ss, wpad, &diffuse, &spec, &spec_s,
+                    &scale)) {
+        store_rgb(out, b, p, hw, (real3)(0, 0, 0));
+        return;
+    }
     real3 c = t.kd * INV_PI_R * diffuse + t.ks * spec + ((real)1 - t.ks) * spec_s;
-    store_rgb(out, b, p, hw, c * (geom[15] * h_x));
+    store_rgb(out, b, p, hw, c * scale);
+}
+
+/* render_exact taken apart in the albedos: the pixel is affine in kd and ks at a fixed normal and
+ * roughness, pixel = kd P_d + ks P_a + P_b (per colour channel), with P_d = diffuse / pi,
+ * P_a = spec - spec_s, P_b = spec_s (times the scale). out [B, 9, H, W]: P_d (3), P_a (3), P_b (3).
+ * The maps' own albedos are not used. */
+__kernel void render_exact_parts(__global const real *svbrdf, __global const real *points,
+                                 __global const real *geom, __global const real *emission, int batch,
+                                 int height, int width, int hp, int wp, int ss, int wpad,
+                                 __global real *out)
+{
+    int g = get_global_id(0);
+    int hw = height * width;
+    if (g >= batch * hw)
+        return;
+    int b = g / hw, p = g - b * hw;
+    Texel t = load_texel(svbrdf, b, p, hw);
+    real3 diffuse = 0, spec = 0, spec_s = 0;
+    real scale = 0;
+    exact_sums(&t, load3(points + 3 * p), geom, emission, hp, wp, ss, wpad, &diffuse, &spec, &spec_s, &scale);
+    /* [B, 9, H, W] is [3 B, 3, H, W]: item b's three images are store_rgb's items 3 b + k */
+    store_rgb(out, 3 * b, p, hw, diffuse * (INV_PI_R * scale));
+    store_rgb(out, 3 * b + 1, p, hw, (spec - spec_s) * scale);
+    store_rgb(out, 3 * b + 2, p, hw, spec_s * scale);
 }
 
 /* The same sum, one sample at a time through brdf_cos, with cos_light and d computed per sample.

@@ -13,6 +13,9 @@ texel's world point and ``n`` the map's (shading) normal. Pattern texel ``(i, j)
 ``a, b in [0, 1]``, ``e1 = corner1 - corner0``, ``e2 = corner3 - corner0`` (the corners of
 :meth:`CaptureSetup.light_corners`). The BRDF is ``kernels/brdf.h``'s (CONVENTIONS section 3).
 
+:func:`render_exact_parts` gives the same render taken apart in the albedos, for exact images of
+other albedos over the same normals and roughness (:func:`compose_exact_parts`).
+
 :func:`render_point_light` is the paper's point-light baseline: ``pixel = brdf_cos * I / d^2``.
 
 Automatic supersampling (``supersample=None``): a screen texel of edge ``t`` seen from the
@@ -156,7 +159,8 @@ def _check_points(points, height: int, width: int, setup: CaptureSetup) -> np.nd
     return p
 
 
-def _render_exact(svbrdf, pattern, setup, supersample, precision, kernel_name: str, points=None) -> torch.Tensor:
+def _render_exact(svbrdf, pattern, setup, supersample, precision, kernel_name: str, points=None,
+                  channels: int = 3) -> torch.Tensor:
     precision = _check_precision(precision)
     maps = _check_svbrdf(svbrdf)
     pat = _check_pattern(pattern)
@@ -172,7 +176,7 @@ def _render_exact(svbrdf, pattern, setup, supersample, precision, kernel_name: s
     emission, wpad = _emission(pat, ss, dtype)
     maps_d = np.ascontiguousarray(maps, dtype)
     points_d = np.ascontiguousarray(world, dtype)
-    out = np.empty((batch, 3, height, width), dtype)
+    out = np.empty((batch, channels, height, width), dtype)
     out_buf = runtime.empty_device(out.nbytes)
     with runtime.Submission() as sub:
         inputs = (sub.share(a) for a in (maps_d, points_d, geom, emission))
@@ -213,6 +217,41 @@ def render_exact(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetu
         DeviceError: no OpenCL device (or no double precision for ``precision="double"``).
     """
     return _render_exact(svbrdf, pattern, setup, supersample, precision, "render_exact", points)
+
+
+EXACT_PARTS = 9  # render_exact_parts' channels: P_d, P_a, P_b, RGB each
+
+
+def render_exact_parts(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | None = None,
+                       supersample: int | None = None, precision: str = "float") -> torch.Tensor:
+    """:func:`render_exact` taken apart in the albedos.
+
+    At a fixed normal and roughness the pixel is affine in the diffuse albedo ``kd`` and the
+    specular albedo ``ks`` (Schlick's ``F = ks + (1 - ks) S`` is), channel by channel::
+
+        pixel = kd * P_d + ks * P_a + P_b
+
+    so one pass gives the exact image of any albedos over these normals and roughness
+    (:func:`compose_exact_parts`). Same sums, samples and supersampling as :func:`render_exact`
+    (``supersample=None`` picks it from the roughness alone, so the parts and the render agree).
+
+    Args: as :func:`render_exact` (the maps' albedos are checked but not used).
+
+    Returns:
+        ``[B, 9, H, W]``: ``P_d`` (3), ``P_a`` (3), ``P_b`` (3), float32 (float64 for
+        ``precision="double"``), on ``svbrdf``'s device.
+    """
+    return _render_exact(svbrdf, pattern, setup, supersample, precision, "render_exact_parts",
+                         channels=EXACT_PARTS)
+
+
+def compose_exact_parts(parts: torch.Tensor, diffuse: torch.Tensor, specular: torch.Tensor) -> torch.Tensor:
+    """The exact image ``[B, 3, H, W]`` of albedos ``diffuse``, ``specular`` (``[B, 3, H, W]``
+    each) over the normals and roughness :func:`render_exact_parts` rendered ``parts`` for."""
+    if parts.shape[1] != EXACT_PARTS or diffuse.shape != specular.shape or parts.shape[2:] != diffuse.shape[2:]:
+        raise ValueError(f"parts [B, {EXACT_PARTS}, H, W] and albedos [B, 3, H, W] expected, got "
+                         f"{tuple(parts.shape)}, {tuple(diffuse.shape)}, {tuple(specular.shape)}")
+    return diffuse * parts[:, 0:3] + specular * parts[:, 3:6] + parts[:, 6:9]
 
 
 def render_exact_scalar(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | None = None,

@@ -17,8 +17,12 @@ Layout of a pool directory:
   by every later one and by :func:`load_pool` (a pool made under another pattern, setup, size or
   generator mix is refused, never mixed);
 - ``exact_<seed>.pt``: one material, ``{"seed": int, "maps": [10, N, N] float32, "image": [3, N, N]
-  float32}``; the maps are stored, not regenerated, so that a later change of the generator can
-  never pair an image with other maps.
+  float32, "parts": [9, N, N] float32}``; the maps are stored, not regenerated, so that a later
+  change of the generator can never pair an image with other maps. ``parts`` is the render taken
+  apart in the albedos (``ltcrender.exact.render_exact_parts``: ``image = kd P_d + ks P_a + P_b``),
+  the image of the same normals and roughness under any albedos, for ``exact_recolour``; the image
+  is composed from it. Materials made before the parts existed lack them until
+  :func:`add_parts` (``svbrdf-exact-pool --parts``) renders them.
 
 Mixes (``exact_mix``): the exact render is a sum over the screen *per texel* (no shadows, no
 interreflection), so a pixel's value depends on its own texel's maps and place alone. A material
@@ -46,13 +50,17 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import torch
 
-from ltcrender.exact import auto_supersample, render_exact
+from ltcrender.exact import auto_supersample, compose_exact_parts, render_exact, render_exact_parts
 from ltcrender.geometry import CaptureSetup
 from svbrdf_base.errors import InputError
 
 from . import procedural
+from .encoding import DIFFUSE, SPECULAR
+from .procedural.layers import draw_palette, metal_f0
+from .procedural.params import DIELECTRIC_F0_MAX, DIELECTRIC_F0_MIN, METAL_DIFFUSE_MAX
 
 SUPERSAMPLE_MAX = 2
 DEFAULT_SEED_START = 700_000_000  # training range; bench_refine's tuning materials start at 500_000_000
@@ -61,16 +69,23 @@ MIX_CELLS = (2, 6)  # the smooth mask field's coarse grid, cells a side (inclusi
 MIX_QUANTILE = (0.25, 0.75)  # the share of a mixed sample its partner takes, range
 MIX_CENTRE = (0.25, 0.75)  # a half-plane's edge passes through a point of this central square
 PATTERN_TOLERANCE = 1e-6  # a pool's pattern against a run's: the same logits through the same sigmoid
+RECOLOUR_METAL_PROBABILITY = 0.5  # a recoloured sample becomes a metal with this probability
+RECOLOUR_METAL_TONE = 0.1  # a recoloured metal's F0 varies by +- this share with the old tone
+LUMINANCE = (0.2126, 0.7152, 0.0722)  # Rec. 709, linear RGB
+PARTS_TOLERANCE = 1e-4  # add_parts: composed against stored image, relative to its peak (float rounding)
 
 
 @dataclass
 class ExactPool:
     """A loaded pool: ``maps [N, 10, S, S]``, ``images [N, 3, S, S]`` (float32) and their seeds, in
-    increasing seed order."""
+    increasing seed order; ``parts [N, 9, S, S]`` where ``has_parts [N]`` (zeros elsewhere), or
+    ``None`` when no material has them."""
 
     seeds: list[int]
     maps: torch.Tensor
     images: torch.Tensor
+    parts: torch.Tensor | None = None
+    has_parts: torch.Tensor | None = None
 
     def __len__(self) -> int:
         return len(self.seeds)
@@ -103,6 +118,19 @@ def render_material(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSet
     return render_exact(maps, pattern.detach().float(), setup, supersample=ss).float()
 
 
+def render_material_parts(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
+    """:func:`render_material` taken apart in the albedos: ``[1, 9, S, S]`` (``render_exact_parts``),
+    the same samples."""
+    ss = min(auto_supersample(maps, pattern.shape, setup), SUPERSAMPLE_MAX)
+    return render_exact_parts(maps, pattern.detach().float(), setup, supersample=ss).float()
+
+
+def compose(parts: torch.Tensor, maps: torch.Tensor) -> torch.Tensor:
+    """The exact image ``[B, 3, S, S]`` of ``maps [B, 10, S, S]``'s albedos from ``parts
+    [B, 9, S, S]`` rendered for its normals and roughness."""
+    return compose_exact_parts(parts, maps[:, DIFFUSE], maps[:, SPECULAR])
+
+
 def extend_pool(directory: str | Path, pattern: torch.Tensor, setup: CaptureSetup, seeds: Sequence[int],
                 size: int, families: str, progress: Callable[[int, int, int, float], None] | None = None) -> int:
     """Add the materials of ``seeds`` that ``directory`` lacks (rendered in seed order, each file
@@ -120,10 +148,37 @@ def extend_pool(directory: str | Path, pattern: torch.Tensor, setup: CaptureSetu
         procedural.train_seed(seed)  # a held-out seed is refused
         start = time.perf_counter()
         maps = procedural.generate(seed, size, families)[None].contiguous()
-        image = render_material(maps, pattern, setup)
-        _atomic_save({"seed": seed, "maps": maps[0], "image": image[0]}, material_path(directory, seed))
+        parts = render_material_parts(maps, pattern, setup)
+        _atomic_save({"seed": seed, "maps": maps[0], "image": compose(parts, maps)[0], "parts": parts[0]},
+                     material_path(directory, seed))
         if progress is not None:
             progress(k + 1, len(todo), seed, time.perf_counter() - start)
+    return len(todo)
+
+
+def add_parts(directory: str | Path, progress: Callable[[int, int, int, float], None] | None = None) -> int:
+    """Render the parts of the pool's materials that lack them (made before the parts existed), under
+    the pool's own capture; returns how many. Each is checked against the stored image (the same
+    sums: a mismatch means another pattern or renderer, and is refused)."""
+    directory = Path(directory)
+    if not (directory / CAPTURE_FILE).exists():
+        raise InputError(f"exact pool {directory}: not found (make it with svbrdf-exact-pool)")
+    capture = torch.load(directory / CAPTURE_FILE, weights_only=True)
+    setup = CaptureSetup.from_dict(capture["setup"])
+    todo = [f for f in sorted(directory.glob("exact_*.pt")) if "parts" not in torch.load(f, weights_only=True)]
+    for k, path in enumerate(todo):
+        start = time.perf_counter()
+        entry = torch.load(path, weights_only=True)
+        maps = entry["maps"][None]
+        parts = render_material_parts(maps, capture["pattern"], setup)
+        image = compose(parts, maps)[0]
+        scale = float(entry["image"].abs().max()) or 1.0
+        if float((image - entry["image"]).abs().max()) > PARTS_TOLERANCE * scale:
+            raise InputError(f"exact pool {path}: its parts do not compose to its image (made under another "
+                             "pattern or renderer)")
+        _atomic_save({**entry, "parts": parts[0]}, path.resolve())
+        if progress is not None:
+            progress(k + 1, len(todo), int(entry["seed"]), time.perf_counter() - start)
     return len(todo)
 
 
@@ -145,8 +200,14 @@ def load_pool(directory: str | Path, pattern: torch.Tensor, setup: CaptureSetup,
     if not files:
         raise InputError(f"exact pool {directory}: holds no materials yet")
     entries = [torch.load(f, weights_only=True) for f in files]
-    return ExactPool([int(e["seed"]) for e in entries], torch.stack([e["maps"] for e in entries]),
+    pool = ExactPool([int(e["seed"]) for e in entries], torch.stack([e["maps"] for e in entries]),
                      torch.stack([e["image"] for e in entries]))
+    has_parts = torch.tensor(["parts" in e for e in entries])
+    if has_parts.any():
+        empty = torch.zeros(9, size, size)
+        pool.parts = torch.stack([e.get("parts", empty) for e in entries])
+        pool.has_parts = has_parts
+    return pool
 
 
 def load_pool_as_made(directory: str | Path) -> tuple[ExactPool, torch.Tensor, CaptureSetup]:
@@ -213,3 +274,53 @@ def mixed_samples(pool: ExactPool, pooled: torch.Tensor, partners: torch.Tensor,
     partners' maps and exact images where ``masks`` is set (module docstring: still exact)."""
     return (torch.where(masks, pool.maps[partners], pool.maps[pooled]),
             torch.where(masks, pool.images[partners], pool.images[pooled]))
+
+
+def mixed_parts(pool: ExactPool, pooled: torch.Tensor, partners: torch.Tensor,
+                masks: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(parts [n, 9, S, S], has [n] bool)`` of :func:`mixed_samples`' materials: the parts are
+    per texel as the render is, so they mix by the same masks; a sample has parts where every
+    material it takes texels from has them."""
+    if pool.parts is None:
+        return torch.zeros(len(pooled), 9, *pool.maps.shape[2:]), torch.zeros(len(pooled), dtype=torch.bool)
+    mixed = masks.flatten(1).any(1)
+    has = pool.has_parts[pooled] & (pool.has_parts[partners] | ~mixed)
+    return torch.where(masks, pool.parts[partners], pool.parts[pooled]), has
+
+
+def recoloured_albedos(rng: np.random.Generator, maps: torch.Tensor) -> torch.Tensor:
+    """``maps [10, S, S]`` with new albedos over its normals and roughness: a metal with probability
+    :data:`RECOLOUR_METAL_PROBABILITY` (a metal's F0 from the generator's presets, varied by the
+    material's own tone, a dark diffuse), else a dielectric (a palette colour pair blended by the
+    tone, a grey F0 in the generator's dielectric range). The tone is the old diffuse albedo's
+    luminance scaled to [0, 1], so the new colours keep the old structure's edges."""
+    lum = (maps[DIFFUSE] * torch.tensor(LUMINANCE)[:, None, None]).sum(0)
+    span = float(lum.max() - lum.min())
+    tone = (lum - lum.min()) / span if span > 1e-6 else torch.full_like(lum, 0.5)
+    out = maps.clone()
+    if rng.random() < RECOLOUR_METAL_PROBABILITY:
+        f0 = torch.from_numpy(np.asarray(metal_f0(rng), np.float32))
+        out[SPECULAR] = f0[:, None, None] * (1 - RECOLOUR_METAL_TONE + 2 * RECOLOUR_METAL_TONE * tone)[None]
+        dark = rng.uniform(0.0, METAL_DIFFUSE_MAX) * rng.uniform(0.5, 1.0, 3)
+        out[DIFFUSE] = torch.from_numpy(dark.astype(np.float32))[:, None, None].expand_as(out[DIFFUSE])
+    else:
+        c0, c1 = (torch.from_numpy(np.asarray(c, np.float32)) for c in draw_palette(rng, "any"))
+        out[DIFFUSE] = c0[:, None, None] + (c1 - c0)[:, None, None] * tone[None]
+        out[SPECULAR] = float(rng.uniform(DIELECTRIC_F0_MIN, DIELECTRIC_F0_MAX))
+    out[DIFFUSE], out[SPECULAR] = out[DIFFUSE].clamp(0, 1), out[SPECULAR].clamp(0, 1)
+    return out
+
+
+def recolour(seed: int, step: int, rank: int, maps: torch.Tensor, parts: torch.Tensor, has: torch.Tensor,
+             probability: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``(maps, images, recoloured [n] bool)``: each sample with parts (``has``) gets, with
+    probability ``probability``, :func:`recoloured_albedos` and their exact image composed from its
+    parts; the others keep their maps and get their images from the parts where they have them
+    (the caller keeps its images elsewhere). A pure function of (seed, step, rank)."""
+    g = torch.Generator().manual_seed(hash((seed, step, rank, 19)) & 0x7FFFFFFF)
+    picked = (torch.rand(len(maps), generator=g) < probability) & has
+    out = maps.clone()
+    for k in range(len(maps)):
+        if picked[k]:
+            out[k] = recoloured_albedos(np.random.default_rng((seed, step, rank, 19, k)), maps[k])
+    return out, compose(parts, out), picked

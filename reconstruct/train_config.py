@@ -80,6 +80,9 @@ class TrainConfig:
     # > 0: each pool sample is, with this probability, two pool materials joined by a random mask,
     # with their exact images joined by the same mask (still an exact render: reconstruct/exact_pool.py)
     exact_mix: float = 0.0
+    # > 0: each pool sample with parts gets, with this probability, new albedos over its normals and
+    # roughness, and their exact image from the parts (reconstruct/exact_pool.py, recolour)
+    exact_recolour: float = 0.0
     # a render gap model (svbrdf-fit-gap's file, reconstruct/render_gap.py): every online render is
     # corrected by it towards the exact renderer's, under the held pattern it was fitted for
     render_gap: str = ""
@@ -133,10 +136,11 @@ class TrainConfig:
                 raise InputError(f"config: {name} must be >= 0, got {getattr(self, name)!r}")
         if not 0 <= self.exact_fraction <= 1:
             raise InputError(f"config: exact_fraction must be in [0, 1], got {self.exact_fraction!r}")
-        if not 0 <= self.exact_mix <= 1:
-            raise InputError(f"config: exact_mix must be in [0, 1], got {self.exact_mix!r}")
-        if self.exact_mix and not self.exact_fraction:
-            raise InputError("config: exact_mix mixes the exact pool's samples: it needs exact_fraction")
+        for name in ("exact_mix", "exact_recolour"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise InputError(f"config: {name} must be in [0, 1], got {getattr(self, name)!r}")
+            if getattr(self, name) and not self.exact_fraction:
+                raise InputError(f"config: {name} changes the exact pool's samples: it needs exact_fraction")
         if self.exact_fraction:
             if not self.exact_pool:
                 raise InputError("config: exact_fraction needs exact_pool, the folder svbrdf-exact-pool made")

@@ -33,7 +33,10 @@ resume's pattern is in place) and refused if it was made under another pattern, 
 generator mix; the pattern must not change (``pattern_lr = 0`` or a fixed pattern), nor the setup
 (no ``perturb``). ``exact_mix = P`` joins each pooled sample, with probability P, to a second pool
 material by a random mask, maps and exact images alike (still exact: the exact render is per
-texel; exact_pool.pool_mixes, also a pure function of seed, step and rank). The noise and the
+texel; exact_pool.pool_mixes, also a pure function of seed, step and rank). ``exact_recolour = P``
+gives a pooled sample, with probability P, new albedos (a metal or a dielectric, colours along the
+old diffuse's tone) over its normals and roughness, with the exact image composed from the pool's
+parts (``ltcrender.exact.render_exact_parts``; samples without parts keep theirs). The noise and the
 losses treat pooled samples as any other. ``val_exact = true``
 validates on the validation materials' exact renders as well (rendered once into the run folder,
 ``validation_exact.csv``): the online inputs' validation cannot see what the pool is for.
@@ -95,7 +98,7 @@ from svbrdf_base.fileio import output_folder
 from . import losses, patterns, procedural
 from .crops import crop_positions, crop_windows, take_crops
 from .data_loading import BatchLoader, BatchSpec, batch_materials, batch_seeds
-from .exact_pool import load_pool, mixed_samples, pool_indices, pool_mixes, render_material
+from .exact_pool import load_pool, mixed_parts, mixed_samples, pool_indices, pool_mixes, recolour, render_material
 from .metrics import map_rmse
 from .model import CHECKPOINT_FORMAT, ReconstructionModel, safe_load, safe_save
 from .network import PatchCritic, SVBRDFNet
@@ -294,12 +297,19 @@ class Trainer:
 
     def pool_samples(self, step: int, pooled: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``(maps, exact images)`` of the pool materials ``pooled`` at ``step``, mixed in pairs by
-        ``exact_mix`` (exact_pool.pool_mixes)."""
+        ``exact_mix`` (exact_pool.pool_mixes), then given new albedos by ``exact_recolour`` where the
+        pool holds their parts (exact_pool.recolour)."""
         c, pool = self.config, self.exact_pool
-        if not c.exact_mix:
+        if not (c.exact_mix or c.exact_recolour):
             return pool.maps[pooled], pool.images[pooled]
         partners, masks = pool_mixes(c.seed, step, self.rank, pooled, len(pool), c.size, c.exact_mix)
-        return mixed_samples(pool, pooled, partners, masks)
+        maps, images = mixed_samples(pool, pooled, partners, masks)
+        if c.exact_recolour:
+            parts, has = mixed_parts(pool, pooled, partners, masks)
+            new_maps, new_images, picked = recolour(c.seed, step, self.rank, maps, parts, has, c.exact_recolour)
+            maps = torch.where(picked[:, None, None, None], new_maps, maps)
+            images = torch.where(picked[:, None, None, None], new_images, images)
+        return maps, images
 
     def set_learning_rates(self, step: int) -> None:
         factor = lr_factor(self.config, step)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 from tiny_training import tiny_config
@@ -202,3 +203,84 @@ def test_exact_mix_needs_the_pool_and_a_probability():
         tiny_config("unused", 1, exact_mix=0.5, pattern="constant")
     with pytest.raises(InputError, match="exact_mix"):
         tiny_config("unused", 1, exact_mix=1.5, exact_fraction=0.5, exact_pool="p", pattern="constant")
+
+
+def test_the_pool_stores_each_materials_albedo_parts_and_adds_them_to_older_materials(tmp_path):
+    pattern, setup = small_pattern(), CaptureSetup()
+    exact_pool.extend_pool(tmp_path, pattern, setup, SEEDS[:2], SIZE, "v2")
+    pool = exact_pool.load_pool(tmp_path, pattern, setup, SIZE, "v2")
+    assert pool.parts.shape == (2, 9, SIZE, SIZE) and pool.has_parts.all()
+    direct = torch.cat([exact_pool.render_material(pool.maps[k:k + 1], pattern, setup) for k in range(2)])
+    torch.testing.assert_close(pool.images, direct, rtol=1e-5, atol=1e-7)
+    # a material made before the parts existed: its file without them
+    path = exact_pool.material_path(tmp_path, SEEDS[0])
+    entry = torch.load(path, weights_only=True)
+    torch.save({k: v for k, v in entry.items() if k != "parts"}, path)
+    partial = exact_pool.load_pool(tmp_path, pattern, setup, SIZE, "v2")
+    assert partial.has_parts.tolist() == [False, True] and not partial.parts[0].any()
+    assert exact_pool.add_parts(tmp_path) == 1 and exact_pool.add_parts(tmp_path) == 0
+    torch.testing.assert_close(torch.load(path, weights_only=True)["parts"], entry["parts"], rtol=0, atol=0)
+    # an image from another pattern is refused, not paired with parts it does not match
+    other = torch.load(exact_pool.material_path(tmp_path, SEEDS[1]), weights_only=True)
+    wrong = exact_pool.render_material(other["maps"][None], small_pattern(1), setup)[0]
+    torch.save({"seed": other["seed"], "maps": other["maps"], "image": wrong},
+               exact_pool.material_path(tmp_path, SEEDS[1]))
+    with pytest.raises(InputError, match="do not compose"):
+        exact_pool.add_parts(tmp_path)
+
+
+def test_recoloured_samples_are_exact_renders_of_new_albedos_over_the_same_normals_and_roughness():
+    pattern, setup = small_pattern(), CaptureSetup()
+    maps = torch.stack([procedural.generate(seed, SIZE, "v2") for seed in SEEDS])
+    parts = torch.cat([exact_pool.render_material_parts(maps[k:k + 1], pattern, setup) for k in range(3)])
+    has = torch.tensor([True, True, False])
+    new, images, picked = exact_pool.recolour(0, 4, 0, maps, parts, has, 1.0)
+    assert picked.tolist() == [True, True, False]
+    assert torch.equal(new[2], maps[2])  # no parts: never recoloured
+    for k in (0, 1):
+        assert torch.equal(new[k, 0:3], maps[k, 0:3]) and torch.equal(new[k, 6], maps[k, 6])
+        assert not torch.equal(new[k, 3:6], maps[k, 3:6])
+        assert float(new[k, 3:10].min()) >= 0 and float(new[k, 3:10].max()) <= 1
+        # the composed image is the exact renderer's image of the recoloured maps
+        direct = exact_pool.render_material(new[k:k + 1], pattern, setup)
+        torch.testing.assert_close(images[k:k + 1], direct, rtol=1e-5, atol=1e-7)
+    again = exact_pool.recolour(0, 4, 0, maps, parts, has, 1.0)
+    assert torch.equal(again[0], new) and torch.equal(again[1], images)
+    assert not exact_pool.recolour(0, 4, 0, maps, parts, has, 0.0)[2].any()
+    # over many draws: metals (F0 >= 0.5 on average, a dark diffuse) and dielectrics (grey F0 in the
+    # generator's range), about half each
+    rng_maps = maps[0]
+    kinds = []
+    for k in range(60):
+        out = exact_pool.recoloured_albedos(np.random.default_rng(k), rng_maps)
+        ks, kd = out[7:10], out[3:6]
+        if float(ks.mean()) >= 0.4:
+            assert float(kd.max()) <= 0.03 + 1e-6
+            kinds.append("metal")
+        else:
+            assert 0.02 - 1e-6 <= float(ks.min()) and float(ks.max()) <= 0.08 + 1e-6
+            assert torch.equal(ks[0], ks[1]) and torch.equal(ks[1], ks[2])
+            kinds.append("dielectric")
+    assert 15 <= kinds.count("metal") <= 45
+
+
+def test_training_with_exact_recolour_takes_recoloured_pool_samples(tmp_path):
+    config = tiny_config(tmp_path / "run", 2, pattern="constant", noise=0.0, exact_fraction=1.0,
+                         exact_recolour=1.0, exact_pool=str(tmp_path / "pool"), families="v2")
+    trainer = training.Trainer(config)
+    exact_pool.extend_pool(tmp_path / "pool", trainer.current_pattern(), trainer.setup, SEEDS, 16, "v2")
+    inputs = []
+    forward = trainer.net_train
+    trainer.net_train = lambda image, positions=None: (inputs.append(image.detach().clone()),
+                                                       forward(image, positions))[1]
+    trainer.train_step()
+    pool = trainer.exact_pool
+    picked = exact_pool.pool_indices(config.seed, 0, 0, 2, 1.0, 3)
+    _, want, recoloured = exact_pool.recolour(config.seed, 0, 0, pool.maps[picked], pool.parts[picked],
+                                              pool.has_parts[picked], 1.0)
+    assert recoloured.all()
+    torch.testing.assert_close(inputs[0], want, rtol=0, atol=0)
+    assert not torch.allclose(inputs[0], pool.images[picked])
+    trainer.close()
+    with pytest.raises(InputError, match="exact_recolour"):
+        tiny_config(tmp_path, 1, exact_recolour=0.5, pattern="constant")

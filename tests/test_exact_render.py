@@ -14,7 +14,14 @@ import numpy as np
 import pytest
 import torch
 
-from ltcrender.exact import auto_supersample, render_exact, render_exact_scalar, render_point_light
+from ltcrender.exact import (
+    auto_supersample,
+    compose_exact_parts,
+    render_exact,
+    render_exact_parts,
+    render_exact_scalar,
+    render_point_light,
+)
 from ltcrender.geometry import CaptureSetup
 from ltcrender.validation import ALPHA_MIN, ggx_spec_cos
 
@@ -401,3 +408,40 @@ def test_explicit_world_points_are_used_per_texel():
     assert not torch.allclose(render_exact(maps.flip(-2), pattern, setup, supersample=1).flip(-2), plain)
     with pytest.raises(ValueError, match="points"):
         render_exact(maps, pattern, setup, points=points[:8])
+
+
+# ------------------------------------------------------------------------------ the albedo parts
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_parts_give_the_exact_render_of_any_albedos_over_the_same_normals_and_roughness(precision):
+    setup = SETUPS["perturbed"]
+    pattern = torch.rand(3, 6, 5, generator=torch.Generator().manual_seed(4), dtype=torch.float64)
+    maps = random_svbrdf(2, 5, 6, seed=11)
+    other = random_svbrdf(2, 5, 6, seed=12)  # albedos of other materials
+    parts = render_exact_parts(maps, pattern, setup, supersample=2, precision=precision)
+    assert parts.shape == (2, 9, 5, 6)
+    tol = 1e-12 if precision == "double" else 2e-6
+    # the maps' own albedos: render_exact's image
+    own = compose_exact_parts(parts, maps[:, 3:6].to(parts.dtype), maps[:, 7:10].to(parts.dtype))
+    assert rel_err(own, render_exact(maps, pattern, setup, supersample=2, precision=precision)) < tol
+    # other albedos over the same normals and roughness: the direct render of those maps, and the
+    # numpy integration that shares no code with the kernel
+    recoloured = maps.clone()
+    recoloured[:, 3:6], recoloured[:, 7:10] = other[:, 3:6], other[:, 7:10]
+    composed = compose_exact_parts(parts, other[:, 3:6].to(parts.dtype), other[:, 7:10].to(parts.dtype))
+    assert rel_err(composed, render_exact(recoloured, pattern, setup, supersample=2, precision=precision)) < tol
+    if precision == "double":
+        assert rel_err(composed, numpy_exact(recoloured, pattern, setup, 2)) < 1e-10
+    # the parts are what they say: P_d the image of a white Lambertian with no specular lobe's
+    # Fresnel share, P_b the image of black albedos
+    black = maps.clone()
+    black[:, 3:6], black[:, 7:10] = 0, 0
+    assert rel_err(parts[:, 6:9], render_exact(black, pattern, setup, supersample=2, precision=precision)) < tol
+    assert (parts[:, 0:3] >= 0).all() and (parts[:, 6:9] >= 0).all()
+
+
+def test_parts_refuse_mismatched_albedos():
+    parts = torch.zeros(1, 9, 4, 4)
+    with pytest.raises(ValueError, match="albedos"):
+        compose_exact_parts(parts, torch.zeros(1, 3, 4, 4), torch.zeros(1, 3, 4, 5))
+    with pytest.raises(ValueError, match="parts"):
+        compose_exact_parts(torch.zeros(1, 3, 4, 4), torch.zeros(1, 3, 4, 4), torch.zeros(1, 3, 4, 4))
