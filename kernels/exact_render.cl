@@ -184,6 +184,112 @@ __kernel void render_exact_parts(__global const real *svbrdf, __global const rea
     store_rgb(out, 3 * b + 2, p, hw, spec_s * scale);
 }
 
+/* The adaptive form (render_exact_adaptive): a texel whose specular lobe is wide against the
+ * screen's texels sums the screen in blocks of 2^L x 2^L pattern texels, each block's colour
+ * channel evaluated once at that channel's emission-weighted centroid (so the midpoint rule's
+ * first-order term vanishes for any pattern inside the block) with the block's summed emission.
+ * L per texel: the largest with 2^L theta <= spacing alpha (theta = texel edge / h_x, the screen
+ * texel's angle seen from the texel at its distance to the screen's plane; spacing the same
+ * fraction of the lobe's width the supersampling rule keeps sub-samples within), at most
+ * max_level; L = 0 texels take exact_sums with the given ss.
+ * levels: for each L = 1..max_level, at level_info[3 L] (offset), rows level_info[3 L + 1] and
+ * padded columns level_info[3 L + 2]: [rows, 9, cols] = summed emission E_c (3), centroid u_c (3),
+ * centroid v_c (3) in the screen's (e1, e2) parameters; padding lanes have E = 0. */
+inline void block_sums(const Texel *t, real3 x, real3 v, real cos_v, __global const real *geom,
+                       __global const real *levels, int rows, int cols, real3 *diffuse, real3 *spec,
+                       real3 *spec_s)
+{
+    real3 c0 = load3(geom), e1 = load3(geom + 3), e2 = load3(geom + 6);
+    real3 n = t->n;
+    real3 b0 = c0 - x; /* d = b0 + u e1 + w e2 */
+    real nb = dot(n, b0), vb = dot(v, b0), ne1 = dot(n, e1), ne2 = dot(n, e2), ve1 = dot(v, e1),
+         ve2 = dot(v, e2);
+    realv alpha_v = (realv)(t->alpha), cos_v_v = (realv)(cos_v);
+    int blocks = cols / BRDF_VECTOR_WIDTH;
+    real tot[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, comp[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+    for (int i = 0; i < rows; ++i) {
+        __global const real *row = levels + (size_t)i * 9 * cols;
+        realv acc[9];
+        for (int k = 0; k < 9; ++k)
+            acc[k] = (realv)(0);
+        for (int q = 0; q < blocks; ++q) {
+            for (int c = 0; c < 3; ++c) {
+                realv e = vloadv(q, row + c * cols);
+                realv u = vloadv(q, row + (3 + c) * cols), w2 = vloadv(q, row + (6 + c) * cols);
+                realv dx = b0.x + u * e1.x + w2 * e2.x, dy = b0.y + u * e1.y + w2 * e2.y,
+                      dz = b0.z + u * e1.z + w2 * e2.z;
+                realv inv_d = rsqrt(dx * dx + dy * dy + dz * dz);
+                realv cos_l = (nb + u * ne1 + w2 * ne2) * inv_d;
+                realv v_dot_l = (vb + u * ve1 + w2 * ve2) * inv_d;
+                realv w = inv_d * inv_d * inv_d;
+                realv spec_w = spec_cos_v(alpha_v, cos_v_v, cos_l, v_dot_l) * w;
+                realv schlick = schlick_weight_v(sqrt(fmax(((real)1 + v_dot_l) * (real)0.5, (real)0)));
+                acc[c] += (cos_l > (real)0 ? cos_l * w : (realv)(0)) * e;
+                acc[3 + c] += spec_w * e;
+                acc[6 + c] += spec_w * schlick * e;
+            }
+        }
+        for (int k = 0; k < 9; ++k)
+            kahan_add(&tot[k], &comp[k], sum_lanes(acc[k]));
+    }
+    *diffuse = (real3)(tot[0], tot[1], tot[2]);
+    *spec = (real3)(tot[3], tot[4], tot[5]);
+    *spec_s = (real3)(tot[6], tot[7], tot[8]);
+}
+
+/* One texel of the adaptive render: its three sums and scale, as exact_sums (0: black). */
+inline int adaptive_sums(const Texel *t, real3 x, __global const real *geom, __global const real *emission,
+                         __global const real *levels, __global const int *level_info, int max_level,
+                         real texel_edge, real spacing, int hp, int wp, int ss, int wpad, real3 *diffuse,
+                         real3 *spec, real3 *spec_s, real *scale)
+{
+    real3 c0 = load3(geom);
+    real3 v = normalize(load3(geom + 9) - x);
+    real h_x = dot(load3(geom + 12), x - c0);
+    real cos_v = dot(t->n, v);
+    if (!(cos_v > (real)0 && h_x > (real)0))
+        return 0;
+    real room = spacing * t->alpha * h_x / texel_edge; /* how many screen texels a sample may span */
+    int level = 0;
+    while (level < max_level && (real)(2 << level) <= room)
+        ++level;
+    if (level == 0)
+        return exact_sums(t, x, geom, emission, hp, wp, ss, wpad, diffuse, spec, spec_s, scale);
+    block_sums(t, x, v, cos_v, geom, levels + level_info[3 * level], level_info[3 * level + 1],
+               level_info[3 * level + 2], diffuse, spec, spec_s);
+    *scale = geom[15] * h_x;
+    return 1;
+}
+
+/* render_exact's image (parts = 0: out [B, 3, H, W]) or render_exact_parts' (parts = 1:
+ * out [B, 9, H, W]) by the adaptive sums. */
+__kernel void render_exact_adaptive(__global const real *svbrdf, __global const real *points,
+                                    __global const real *geom, __global const real *emission,
+                                    __global const real *levels, __global const int *level_info,
+                                    int max_level, real texel_edge, real spacing, int batch, int height,
+                                    int width, int hp, int wp, int ss, int wpad, int parts,
+                                    __global real *out)
+{
+    int g = get_global_id(0);
+    int hw = height * width;
+    if (g >= batch * hw)
+        return;
+    int b = g / hw, p = g - b * hw;
+    Texel t = load_texel(svbrdf, b, p, hw);
+    real3 diffuse = 0, spec = 0, spec_s = 0;
+    real scale = 0;
+    int lit = adaptive_sums(&t, load3(points + 3 * p), geom, emission, levels, level_info, max_level, texel_edge,
+                            spacing, hp, wp, ss, wpad, &diffuse, &spec, &spec_s, &scale);
+    if (parts) {
+        store_rgb(out, 3 * b, p, hw, diffuse * (INV_PI_R * scale));
+        store_rgb(out, 3 * b + 1, p, hw, (spec - spec_s) * scale);
+        store_rgb(out, 3 * b + 2, p, hw, spec_s * scale);
+    } else {
+        real3 c = t.kd * INV_PI_R * diffuse + t.ks * spec + ((real)1 - t.ks) * spec_s;
+        store_rgb(out, b, p, hw, lit ? c * scale : (real3)(0, 0, 0));
+    }
+}
+
 /* The same sum, one sample at a time through brdf_cos, with cos_light and d computed per sample.
  * emission as for render_exact. */
 __kernel void render_exact_scalar(__global const real *svbrdf, __global const real *points,

@@ -254,6 +254,113 @@ def compose_exact_parts(parts: torch.Tensor, diffuse: torch.Tensor, specular: to
     return diffuse * parts[:, 0:3] + specular * parts[:, 3:6] + parts[:, 6:9]
 
 
+# A block spans at most this share of the screen's edge (8 x 8 texels of a 256 x 256 pattern): the
+# diffuse term and wide lobes vary on the scale of the screen's distance, and the midpoint rule's
+# second-order error grows with the block's size against it.
+ADAPTIVE_BLOCK_FRACTION = 1.0 / 32.0
+
+
+def adaptive_max_level(pattern_shape: Sequence[int]) -> int:
+    """The coarsest block level :func:`render_exact_adaptive` uses for a ``(..., Hp, Wp)`` pattern:
+    the largest ``L`` with ``2^L <= ADAPTIVE_BLOCK_FRACTION * max(Hp, Wp)``, at least 0."""
+    room = ADAPTIVE_BLOCK_FRACTION * max(int(pattern_shape[-2]), int(pattern_shape[-1]))
+    return max(int(math.floor(math.log2(room) + 1e-9)), 0) if room >= 1 else 0
+
+
+def _block_levels(pattern: np.ndarray, max_level: int, dtype: np.dtype) -> tuple[np.ndarray, np.ndarray]:
+    """The adaptive kernel's ``levels`` buffer and ``level_info`` (kernels/exact_render.cl): for each
+    ``L = 1..max_level`` the pattern summed over blocks of ``2^L x 2^L`` texels, with each colour
+    channel's emission-weighted centroid in the screen's parameters."""
+    _, hp, wp = pattern.shape
+    u = (np.arange(wp) + 0.5) / wp
+    v = (np.arange(hp) + 0.5) / hp
+    chunks, info, offset = [], [0, 0, 0], 0
+    for level in range(1, max_level + 1):
+        b = 2**level
+        rows, cols = -(-hp // b), -(-wp // b)
+        cols_pad = -(-cols // VECTOR_WIDTH) * VECTOR_WIDTH
+        padded = np.zeros((3, rows * b, cols * b))
+        padded[:, :hp, :wp] = pattern
+        uu = np.zeros(cols * b)
+        uu[:wp] = u
+        vv = np.zeros(rows * b)
+        vv[:hp] = v
+        blocks = padded.reshape(3, rows, b, cols, b)
+        total = blocks.sum(axis=(2, 4))  # [3, rows, cols]
+        mu = (blocks * uu.reshape(1, 1, 1, cols, b)).sum(axis=(2, 4))
+        mv = (blocks * vv.reshape(1, rows, b, 1, 1)).sum(axis=(2, 4))
+        centre_u = np.minimum((np.arange(cols) + 0.5) * b, wp) / wp
+        centre_v = np.minimum((np.arange(rows) + 0.5) * b, hp) / hp
+        safe = np.where(total > 0, total, 1.0)
+        cu = np.where(total > 0, mu / safe, centre_u[None, None, :])
+        cv = np.where(total > 0, mv / safe, centre_v[None, :, None])
+        out = np.zeros((rows, 9, cols_pad))
+        out[:, 3:9, :] = 0.5  # padding lanes: a point on the screen, no emission
+        out[:, 0:3, :cols] = total.transpose(1, 0, 2)
+        out[:, 3:6, :cols] = cu.transpose(1, 0, 2)
+        out[:, 6:9, :cols] = cv.transpose(1, 0, 2)
+        chunks.append(out.reshape(-1))
+        info += [offset, rows, cols_pad]
+        offset += out.size
+    levels = np.concatenate(chunks) if chunks else np.zeros(1)
+    return levels.astype(dtype), np.asarray(info, np.int32)
+
+
+def render_exact_adaptive(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | None = None,
+                          supersample: int | None = None, precision: str = "float", parts: bool = False,
+                          max_level: int | None = None) -> torch.Tensor:
+    """:func:`render_exact` (``parts=True``: :func:`render_exact_parts`) with the screen summed as
+    coarsely as each texel's own lobe allows.
+
+    The fixed rule samples every texel as finely as the glossiest one needs. Here a texel whose
+    specular lobe spans many screen texels sums the screen in blocks of ``2^L x 2^L`` texels (``L``
+    the largest with the block's angle at most :data:`AUTO_SPACING_FRACTION` of the lobe's width
+    ``alpha``, as the supersampling rule keeps its sub-samples, and ``L <= max_level``, by default
+    :func:`adaptive_max_level`: blocks of at most 1/32 of the screen's edge), each colour
+    channel of a block evaluated at that channel's emission-weighted centroid with the block's summed
+    emission: the midpoint rule's first-order term vanishes for any pattern inside a block, and
+    the second-order one is what the rule already bounds. Texels at ``L = 0`` are summed as
+    :func:`render_exact` sums them with ``supersample`` (``None``: its automatic choice). A rough
+    texel costs ``3 / 4^L`` of a ``supersample = 1`` one. Same arguments and result as
+    :func:`render_exact`; accuracy against it: ``tests/test_exact_render.py`` and BENCHMARKS.md
+    (exact-adaptive).
+    """
+    precision = _check_precision(precision)
+    maps = _check_svbrdf(svbrdf)
+    pat = _check_pattern(pattern)
+    setup = _check_setup(setup)
+    if max_level is None:
+        max_level = adaptive_max_level(pat.shape)
+    if isinstance(max_level, bool) or not isinstance(max_level, int) or not 0 <= max_level <= 8:
+        raise ValueError(f"max_level: expected an integer in [0, 8] or None, got {max_level!r}")
+    world = setup.surface_points(maps.shape[2], maps.shape[3])
+    ss = auto_supersample(maps, pat.shape, setup, world) if supersample is None else _check_supersample(supersample)
+    dtype = runtime.real_dtype(precision)
+    batch, _, height, width = maps.shape
+    _, hp, wp = pat.shape
+    c0, e1, e2, normal = _screen(setup)
+    texel_area = float(np.linalg.norm(np.cross(e1, e2))) / (hp * wp)
+    # the kernel's scale is intensity dA with dA = texel area / SS^2 for its L = 0 texels; blocks sum
+    # whole texels, so their sums are scaled back by SS^2 (folded into the levels' emission)
+    geom = np.concatenate([c0, e1, e2, setup.camera_position(), normal,
+                           [setup.intensity * texel_area / (ss * ss)]]).astype(dtype)
+    emission, wpad = _emission(pat, ss, dtype)
+    levels, info = _block_levels(pat.astype(np.float64) * (ss * ss), max_level, dtype)
+    texel_edge = max(np.linalg.norm(e1) / wp, np.linalg.norm(e2) / hp)
+    channels = EXACT_PARTS if parts else 3
+    out = np.empty((batch, channels, height, width), dtype)
+    out_buf = runtime.empty_device(out.nbytes)
+    maps_d = np.ascontiguousarray(maps, dtype)
+    points_d = np.ascontiguousarray(world, dtype)
+    with runtime.Submission() as sub:
+        inputs = [sub.share(a) for a in (maps_d, points_d, geom, emission, levels, info)]
+        _launch("render_exact_adaptive", precision, batch * height * width, *inputs, np.int32(max_level),
+                dtype.type(texel_edge), dtype.type(AUTO_SPACING_FRACTION),
+                *(np.int32(n) for n in (batch, height, width, hp, wp, ss, wpad, int(parts))), out_buf)
+        runtime.from_device(out_buf, out)
+    return _output(out, svbrdf)
+
+
 def render_exact_scalar(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | None = None,
                         supersample: int = 1, precision: str = "double") -> torch.Tensor:
     """:func:`render_exact` computed one screen sample at a time through ``brdf_cos`` (slow).

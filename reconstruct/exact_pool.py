@@ -36,7 +36,10 @@ Renders use the exact renderer's automatic supersampling clamped at :data:`SUPER
 (the midpoint rule's error falls as 1/SS^2: on training material 700000006, r_min = 0.05, SS = 2
 was 0.24 % off the automatic SS = 5, a tenth of the LTC renderer's error, in 14 s against 77 s;
 measured 2026-12-23 by hand, and ``tests/test_exact_pool.py`` holds the pool to 1e-3 of SS = 8 on
-small cases). Seeds are training seeds
+small cases), in the adaptive form (``ltcrender.exact.render_exact_adaptive``, from 2026-12-24):
+texels whose lobe is wide sum the screen in blocks, 2e-4 off the fixed rule and many times
+faster on rough materials (BENCHMARKS.md exact-adaptive); files made before carry no
+``renderer`` key and the fixed rule's image. Seeds are training seeds
 (``procedural.train_seed``); :data:`DEFAULT_SEED_START` keeps them apart from the benchmarks'
 tuning materials.
 """
@@ -53,7 +56,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ltcrender.exact import auto_supersample, compose_exact_parts, render_exact, render_exact_parts
+from ltcrender.exact import auto_supersample, compose_exact_parts, render_exact_adaptive
 from ltcrender.geometry import CaptureSetup
 from svbrdf_base.errors import InputError
 
@@ -72,7 +75,10 @@ PATTERN_TOLERANCE = 1e-6  # a pool's pattern against a run's: the same logits th
 RECOLOUR_METAL_PROBABILITY = 0.5  # a recoloured sample becomes a metal with this probability
 RECOLOUR_METAL_TONE = 0.1  # a recoloured metal's F0 varies by +- this share with the old tone
 LUMINANCE = (0.2126, 0.7152, 0.0722)  # Rec. 709, linear RGB
-PARTS_TOLERANCE = 1e-4  # add_parts: composed against stored image, relative to its peak (float rounding)
+# add_parts: the new image against the stored one, relative RMSE (the adaptive form is 2e-4 off the
+# fixed rule; another pattern is off by far more)
+PARTS_TOLERANCE = 5e-3
+POOL_RENDERER = "render_exact_adaptive"  # what made a pool file's image and parts (files without the key: render_exact)
 
 
 @dataclass
@@ -113,16 +119,17 @@ def material_path(directory: Path, seed: int) -> Path:
 
 def render_material(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
     """The exact render ``[1, 3, S, S]`` of ``maps [1, 10, S, S]``, supersampling clamped at
-    :data:`SUPERSAMPLE_MAX`."""
+    :data:`SUPERSAMPLE_MAX`, by the adaptive form (``ltcrender.exact.render_exact_adaptive``: rough
+    texels sum the screen in blocks their lobe allows; BENCHMARKS.md exact-adaptive)."""
     ss = min(auto_supersample(maps, pattern.shape, setup), SUPERSAMPLE_MAX)
-    return render_exact(maps, pattern.detach().float(), setup, supersample=ss).float()
+    return render_exact_adaptive(maps, pattern.detach().float(), setup, supersample=ss).float()
 
 
 def render_material_parts(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
     """:func:`render_material` taken apart in the albedos: ``[1, 9, S, S]`` (``render_exact_parts``),
     the same samples."""
     ss = min(auto_supersample(maps, pattern.shape, setup), SUPERSAMPLE_MAX)
-    return render_exact_parts(maps, pattern.detach().float(), setup, supersample=ss).float()
+    return render_exact_adaptive(maps, pattern.detach().float(), setup, supersample=ss, parts=True).float()
 
 
 def compose(parts: torch.Tensor, maps: torch.Tensor) -> torch.Tensor:
@@ -149,8 +156,8 @@ def extend_pool(directory: str | Path, pattern: torch.Tensor, setup: CaptureSetu
         start = time.perf_counter()
         maps = procedural.generate(seed, size, families)[None].contiguous()
         parts = render_material_parts(maps, pattern, setup)
-        _atomic_save({"seed": seed, "maps": maps[0], "image": compose(parts, maps)[0], "parts": parts[0]},
-                     material_path(directory, seed))
+        _atomic_save({"seed": seed, "maps": maps[0], "image": compose(parts, maps)[0], "parts": parts[0],
+                      "renderer": POOL_RENDERER}, material_path(directory, seed))
         if progress is not None:
             progress(k + 1, len(todo), seed, time.perf_counter() - start)
     return len(todo)
@@ -158,8 +165,9 @@ def extend_pool(directory: str | Path, pattern: torch.Tensor, setup: CaptureSetu
 
 def add_parts(directory: str | Path, progress: Callable[[int, int, int, float], None] | None = None) -> int:
     """Render the parts of the pool's materials that lack them (made before the parts existed), under
-    the pool's own capture; returns how many. Each is checked against the stored image (the same
-    sums: a mismatch means another pattern or renderer, and is refused)."""
+    the pool's own capture, and the image from them (it replaces the stored one, made by the fixed
+    rule, so that image and parts are one render); returns how many. The new image is checked
+    against the stored one (:data:`PARTS_TOLERANCE`, relative RMSE: another pattern is refused)."""
     directory = Path(directory)
     if not (directory / CAPTURE_FILE).exists():
         raise InputError(f"exact pool {directory}: not found (make it with svbrdf-exact-pool)")
@@ -172,11 +180,11 @@ def add_parts(directory: str | Path, progress: Callable[[int, int, int, float], 
         maps = entry["maps"][None]
         parts = render_material_parts(maps, capture["pattern"], setup)
         image = compose(parts, maps)[0]
-        scale = float(entry["image"].abs().max()) or 1.0
-        if float((image - entry["image"]).abs().max()) > PARTS_TOLERANCE * scale:
+        scale = float(entry["image"].pow(2).mean().sqrt()) or 1.0
+        if float((image - entry["image"]).pow(2).mean().sqrt()) > PARTS_TOLERANCE * scale:
             raise InputError(f"exact pool {path}: its parts do not compose to its image (made under another "
-                             "pattern or renderer)")
-        _atomic_save({**entry, "parts": parts[0]}, path.resolve())
+                             "pattern)")
+        _atomic_save({**entry, "image": image, "parts": parts[0], "renderer": POOL_RENDERER}, path.resolve())
         if progress is not None:
             progress(k + 1, len(todo), int(entry["seed"]), time.perf_counter() - start)
     return len(todo)

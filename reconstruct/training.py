@@ -36,7 +36,7 @@ material by a random mask, maps and exact images alike (still exact: the exact r
 texel; exact_pool.pool_mixes, also a pure function of seed, step and rank). ``exact_recolour = P``
 gives a pooled sample, with probability P, new albedos (a metal or a dielectric, colours along the
 old diffuse's tone) over its normals and roughness, with the exact image composed from the pool's
-parts (``ltcrender.exact.render_exact_parts``; samples without parts keep theirs). The noise and the
+parts (``ltcrender.exact.render_exact_parts``' form; samples without parts keep theirs). The noise and the
 losses treat pooled samples as any other. ``val_exact = true``
 validates on the validation materials' exact renders as well (rendered once into the run folder,
 ``validation_exact.csv``): the online inputs' validation cannot see what the pool is for.

@@ -18,6 +18,7 @@ from ltcrender.exact import (
     auto_supersample,
     compose_exact_parts,
     render_exact,
+    render_exact_adaptive,
     render_exact_parts,
     render_exact_scalar,
     render_point_light,
@@ -445,3 +446,44 @@ def test_parts_refuse_mismatched_albedos():
         compose_exact_parts(parts, torch.zeros(1, 3, 4, 4), torch.zeros(1, 3, 4, 5))
     with pytest.raises(ValueError, match="parts"):
         compose_exact_parts(torch.zeros(1, 3, 4, 4), torch.zeros(1, 3, 4, 4), torch.zeros(1, 3, 4, 4))
+
+
+# ------------------------------------------------------------------------------ the adaptive form
+def test_adaptive_render_matches_a_fine_reference_on_rough_texels_and_equals_the_fixed_rule_on_glossy_ones():
+    setup = SETUPS["default"]
+    pattern = torch.rand(3, 128, 128, generator=torch.Generator().manual_seed(5), dtype=torch.float64)
+    maps = random_svbrdf(1, 6, 6, seed=21, roughness=(0.3, 1.0))
+    fine = render_exact(maps, pattern, setup, supersample=3, precision="double")
+    for level, tol in ((1, 2e-4), (3, 1e-3)):
+        adaptive = render_exact_adaptive(maps, pattern, setup, supersample=1, precision="double", max_level=level)
+        assert rel_err(adaptive, fine) < tol
+    # blocks evaluated at their centres instead of each channel's centroid would be off by the
+    # pattern's first moment inside them: a colour checker at the texel scale shows it
+    checker = torch.zeros(3, 128, 128, dtype=torch.float64)
+    checker[0, 0::2, 0::2] = 1
+    checker[1, 1::2, 1::2] = 1
+    checker[2, 0::2, 1::2] = 1
+    fine = render_exact(maps, checker, setup, supersample=3, precision="double")
+    assert rel_err(render_exact_adaptive(maps, checker, setup, supersample=1, precision="double"), fine) < 1e-3
+    # glossy texels take the fixed rule's sums (L = 0) with the given supersampling
+    glossy = random_svbrdf(1, 4, 4, seed=22, roughness=(0.0, 0.05))
+    torch.testing.assert_close(render_exact_adaptive(glossy, pattern, setup, supersample=2, precision="double"),
+                               render_exact(glossy, pattern, setup, supersample=2, precision="double"),
+                               rtol=1e-12, atol=0)
+    # max_level 0: the fixed rule everywhere
+    torch.testing.assert_close(render_exact_adaptive(maps, pattern, setup, supersample=2, precision="double",
+                                                     max_level=0),
+                               render_exact(maps, pattern, setup, supersample=2, precision="double"),
+                               rtol=1e-12, atol=0)
+
+
+def test_adaptive_parts_compose_to_the_adaptive_render():
+    setup = SETUPS["perturbed"]
+    pattern = torch.rand(3, 64, 64, generator=torch.Generator().manual_seed(6))
+    maps = random_svbrdf(2, 5, 5, seed=23).float()
+    parts = render_exact_adaptive(maps, pattern, setup, parts=True)
+    assert parts.shape == (2, 9, 5, 5)
+    image = render_exact_adaptive(maps, pattern, setup)
+    assert rel_err(compose_exact_parts(parts, maps[:, 3:6], maps[:, 7:10]), image) < 2e-6
+    with pytest.raises(ValueError, match="max_level"):
+        render_exact_adaptive(maps, pattern, setup, max_level=-1)
