@@ -197,9 +197,10 @@ def _atomic_save(obj: dict, path: Path) -> None:
 
 
 def load_pool(directory: str | Path, pattern: torch.Tensor, setup: CaptureSetup, size: int,
-              families: str) -> ExactPool:
+              families: str, with_parts: bool = True) -> ExactPool:
     """Every material of the pool at ``directory``, checked against the run's capture (InputError
-    for a missing or empty pool, or one made under another pattern, setup, size or mix)."""
+    for a missing or empty pool, or one made under another pattern, setup, size or mix); the
+    albedo parts only ``with_parts`` (they take three times the images' memory)."""
     directory = Path(directory)
     if not (directory / CAPTURE_FILE).exists():
         raise InputError(f"exact pool {directory}: not found (make it with svbrdf-exact-pool)")
@@ -211,7 +212,7 @@ def load_pool(directory: str | Path, pattern: torch.Tensor, setup: CaptureSetup,
     pool = ExactPool([int(e["seed"]) for e in entries], torch.stack([e["maps"] for e in entries]),
                      torch.stack([e["image"] for e in entries]))
     has_parts = torch.tensor(["parts" in e for e in entries])
-    if has_parts.any():
+    if with_parts and has_parts.any():
         empty = torch.zeros(9, size, size)
         pool.parts = torch.stack([e.get("parts", empty) for e in entries])
         pool.has_parts = has_parts

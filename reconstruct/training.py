@@ -292,7 +292,8 @@ class Trainer:
         if not c.exact_fraction:
             return torch.zeros(0, dtype=torch.long)
         if self.exact_pool is None:
-            self.exact_pool = load_pool(c.exact_pool, self.current_pattern(), self.setup, c.size, c.families)
+            self.exact_pool = load_pool(c.exact_pool, self.current_pattern(), self.setup, c.size, c.families,
+                                        with_parts=c.exact_recolour > 0)
         return pool_indices(c.seed, step, self.rank, batch, c.exact_fraction, len(self.exact_pool))
 
     def pool_samples(self, step: int, pooled: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -284,3 +284,10 @@ def test_training_with_exact_recolour_takes_recoloured_pool_samples(tmp_path):
     trainer.close()
     with pytest.raises(InputError, match="exact_recolour"):
         tiny_config(tmp_path, 1, exact_recolour=0.5, pattern="constant")
+
+
+def test_the_parts_are_loaded_only_when_asked_for(tmp_path):
+    pattern, setup = small_pattern(), CaptureSetup()
+    exact_pool.extend_pool(tmp_path, pattern, setup, SEEDS[:1], SIZE, "v2")
+    assert exact_pool.load_pool(tmp_path, pattern, setup, SIZE, "v2", with_parts=False).parts is None
+    assert exact_pool.load_pool(tmp_path, pattern, setup, SIZE, "v2").parts.shape == (1, 9, SIZE, SIZE)
