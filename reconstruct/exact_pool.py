@@ -78,20 +78,65 @@ LUMINANCE = (0.2126, 0.7152, 0.0722)  # Rec. 709, linear RGB
 # add_parts: the new image against the stored one, relative RMSE (the adaptive form is 2e-4 off the
 # fixed rule; another pattern is off by far more)
 PARTS_TOLERANCE = 5e-3
+LAZY_CACHE = 64  # pool files a lazily loaded pool keeps read
 POOL_RENDERER = "render_exact_adaptive"  # what made a pool file's image and parts (files without the key: render_exact)
+
+
+class PoolField:
+    """One field (``"maps"``, ``"image"``, ``"parts"``, or ``"has_parts"``) of a lazily loaded pool:
+    indexed like the tensor :func:`load_pool` would stack (an int, a slice, a list or a tensor of
+    indices), it reads the files it needs (the last :data:`LAZY_CACHE` read are kept). A pool of
+    thousands of materials then costs memory for a batch's files only."""
+
+    def __init__(self, files: list[Path], key: str, cache: dict):
+        self.files, self.key, self._cache = files, key, cache
+
+    def _entry(self, k: int) -> dict:
+        path = self.files[k]
+        entry = self._cache.pop(path, None)
+        if entry is None:
+            entry = torch.load(path, weights_only=True)
+        self._cache[path] = entry  # most recent last
+        while len(self._cache) > LAZY_CACHE:
+            self._cache.pop(next(iter(self._cache)))
+        return entry
+
+    def _value(self, k: int) -> torch.Tensor:
+        entry = self._entry(k)
+        if self.key == "has_parts":
+            return torch.tensor("parts" in entry)
+        if self.key == "parts" and "parts" not in entry:
+            return torch.zeros(9, *entry["maps"].shape[1:])
+        return entry[self.key]
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return (len(self.files), *self._value(0).shape)
+
+    def __getitem__(self, index) -> torch.Tensor:
+        if isinstance(index, int):
+            return self._value(index)
+        if isinstance(index, slice):
+            index = range(*index.indices(len(self.files)))
+        index = index.tolist() if isinstance(index, torch.Tensor) else list(index)
+        return torch.stack([self._value(int(k)) for k in index])
 
 
 @dataclass
 class ExactPool:
     """A loaded pool: ``maps [N, 10, S, S]``, ``images [N, 3, S, S]`` (float32) and their seeds, in
     increasing seed order; ``parts [N, 9, S, S]`` where ``has_parts [N]`` (zeros elsewhere), or
-    ``None`` when no material has them."""
+    ``None`` when no material has them. Loaded lazily (``load_pool(lazy=True)``), each is a
+    :class:`PoolField` that reads its files when indexed."""
 
     seeds: list[int]
-    maps: torch.Tensor
-    images: torch.Tensor
-    parts: torch.Tensor | None = None
-    has_parts: torch.Tensor | None = None
+    maps: torch.Tensor | PoolField
+    images: torch.Tensor | PoolField
+    parts: torch.Tensor | PoolField | None = None
+    has_parts: torch.Tensor | PoolField | None = None
 
     def __len__(self) -> int:
         return len(self.seeds)
@@ -167,7 +212,9 @@ def add_parts(directory: str | Path, progress: Callable[[int, int, int, float], 
     """Render the parts of the pool's materials that lack them (made before the parts existed), under
     the pool's own capture, and the image from them (it replaces the stored one, made by the fixed
     rule, so that image and parts are one render); returns how many. The new image is checked
-    against the stored one (:data:`PARTS_TOLERANCE`, relative RMSE: another pattern is refused)."""
+    against the stored one (:data:`PARTS_TOLERANCE`, relative RMSE: another pattern is refused).
+    It rewrites the files in place: a training run reading the pool lazily while it works would see
+    some images change (by 2e-4), so run it between runs."""
     directory = Path(directory)
     if not (directory / CAPTURE_FILE).exists():
         raise InputError(f"exact pool {directory}: not found (make it with svbrdf-exact-pool)")
@@ -197,10 +244,11 @@ def _atomic_save(obj: dict, path: Path) -> None:
 
 
 def load_pool(directory: str | Path, pattern: torch.Tensor, setup: CaptureSetup, size: int,
-              families: str, with_parts: bool = True) -> ExactPool:
+              families: str, with_parts: bool = True, lazy: bool = False) -> ExactPool:
     """Every material of the pool at ``directory``, checked against the run's capture (InputError
     for a missing or empty pool, or one made under another pattern, setup, size or mix); the
-    albedo parts only ``with_parts`` (they take three times the images' memory)."""
+    albedo parts only ``with_parts`` (they take three times the images' memory). ``lazy``: the
+    files are listed, and read when indexed (:class:`PoolField`); the seeds come from the names."""
     directory = Path(directory)
     if not (directory / CAPTURE_FILE).exists():
         raise InputError(f"exact pool {directory}: not found (make it with svbrdf-exact-pool)")
@@ -208,6 +256,11 @@ def load_pool(directory: str | Path, pattern: torch.Tensor, setup: CaptureSetup,
     files = sorted(directory.glob("exact_*.pt"))
     if not files:
         raise InputError(f"exact pool {directory}: holds no materials yet")
+    if lazy:
+        cache: dict = {}
+        fields = {key: PoolField(files, key, cache) for key in ("maps", "image", "parts", "has_parts")}
+        return ExactPool([int(f.stem.split("_")[1]) for f in files], fields["maps"], fields["image"],
+                         fields["parts"] if with_parts else None, fields["has_parts"] if with_parts else None)
     entries = [torch.load(f, weights_only=True) for f in files]
     pool = ExactPool([int(e["seed"]) for e in entries], torch.stack([e["maps"] for e in entries]),
                      torch.stack([e["image"] for e in entries]))

@@ -292,8 +292,9 @@ class Trainer:
         if not c.exact_fraction:
             return torch.zeros(0, dtype=torch.long)
         if self.exact_pool is None:
+            # read lazily: a batch's files a step, so that pools of thousands of materials fit in memory
             self.exact_pool = load_pool(c.exact_pool, self.current_pattern(), self.setup, c.size, c.families,
-                                        with_parts=c.exact_recolour > 0)
+                                        with_parts=c.exact_recolour > 0, lazy=True)
         return pool_indices(c.seed, step, self.rank, batch, c.exact_fraction, len(self.exact_pool))
 
     def pool_samples(self, step: int, pooled: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -291,3 +291,18 @@ def test_the_parts_are_loaded_only_when_asked_for(tmp_path):
     exact_pool.extend_pool(tmp_path, pattern, setup, SEEDS[:1], SIZE, "v2")
     assert exact_pool.load_pool(tmp_path, pattern, setup, SIZE, "v2", with_parts=False).parts is None
     assert exact_pool.load_pool(tmp_path, pattern, setup, SIZE, "v2").parts.shape == (1, 9, SIZE, SIZE)
+
+
+def test_a_lazily_loaded_pool_reads_the_same_tensors_as_the_eager_one(tmp_path):
+    pattern, setup = small_pattern(), CaptureSetup()
+    exact_pool.extend_pool(tmp_path, pattern, setup, SEEDS, SIZE, "v2")
+    path = exact_pool.material_path(tmp_path, SEEDS[1])  # one material without parts
+    entry = torch.load(path, weights_only=True)
+    torch.save({k: v for k, v in entry.items() if k != "parts"}, path)
+    eager = exact_pool.load_pool(tmp_path, pattern, setup, SIZE, "v2")
+    lazy = exact_pool.load_pool(tmp_path, pattern, setup, SIZE, "v2", lazy=True)
+    assert lazy.seeds == eager.seeds and len(lazy) == 3 and lazy.maps.shape == eager.maps.shape
+    for index in (torch.tensor([2, 0, 2]), [1], slice(1, 3), 0):
+        for field in ("maps", "images", "parts", "has_parts"):
+            assert torch.equal(getattr(lazy, field)[index], getattr(eager, field)[index])
+    assert exact_pool.load_pool(tmp_path, pattern, setup, SIZE, "v2", with_parts=False, lazy=True).parts is None
