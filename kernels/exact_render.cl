@@ -184,57 +184,134 @@ __kernel void render_exact_parts(__global const real *svbrdf, __global const rea
     store_rgb(out, 3 * b + 2, p, hw, spec_s * scale);
 }
 
-/* The adaptive form (render_exact_adaptive): a texel whose specular lobe is wide against the
- * screen's texels sums the screen in blocks of 2^L x 2^L pattern texels, each block's colour
- * channel evaluated once at that channel's emission-weighted centroid (so the midpoint rule's
- * first-order term vanishes for any pattern inside the block) with the block's summed emission.
- * L per texel: the largest with 2^L theta <= spacing alpha (theta = texel edge / h_x, the screen
- * texel's angle seen from the texel at its distance to the screen's plane; spacing the same
- * fraction of the lobe's width the supersampling rule keeps sub-samples within), at most
- * max_level; L = 0 texels take exact_sums with the given ss.
+/* The adaptive form (render_exact_adaptive). The screen is summed in blocks of 2^L x 2^L pattern
+ * texels (L = 0: texels with SS x SS sub-samples, as exact_sums), each block's colour channel
+ * evaluated once at that channel's emission-weighted centroid (so the midpoint rule's first-order
+ * term vanishes for any pattern inside the block) with the block's summed emission. A block may
+ * be as coarse as the BRDF's variation allows where it lies: the supersampling rule keeps a sample's
+ * angle within `spacing` (a third) of the lobe's width alpha, and at angle delta from the mirror
+ * direction the GGX lobe varies on the scale delta / 4, so level L is allowed where
+ *     2^L theta <= spacing max(alpha, delta / 4),
+ * theta = texel edge / h_x (a screen texel's angle from the texel at its distance to the screen's
+ * plane; no screen point is nearer). L0, the level allowed at the peak, is the texel's finest; the
+ * levels L0 + 1 .. max_level each start outside a window around the mirror point (radius
+ * 4 2^L theta / spacing + alpha in angle, a rectangle on the screen aligned to level L's blocks and
+ * holding the finer windows), so each screen texel is summed once, at the coarsest level allowed
+ * there. A texel whose mirror ray misses the screen's plane sums the whole screen at L0.
  * levels: for each L = 1..max_level, at level_info[3 L] (offset), rows level_info[3 L + 1] and
  * padded columns level_info[3 L + 2]: [rows, 9, cols] = summed emission E_c (3), centroid u_c (3),
  * centroid v_c (3) in the screen's (e1, e2) parameters; padding lanes have E = 0. */
-inline void block_sums(const Texel *t, real3 x, real3 v, real cos_v, __global const real *geom,
-                       __global const real *levels, int rows, int cols, real3 *diffuse, real3 *spec,
-                       real3 *spec_s)
+
+/* The three sums' terms of screen directions d = (dx, dy, dz) (unnormalised, from the texel). */
+inline void direction_terms(realv dx, realv dy, realv dz, real3 n, real3 v, realv alpha_v, realv cos_v_v,
+                            realv *gd, realv *gs, realv *gw)
 {
-    real3 c0 = load3(geom), e1 = load3(geom + 3), e2 = load3(geom + 6);
-    real3 n = t->n;
-    real3 b0 = c0 - x; /* d = b0 + u e1 + w e2 */
-    real nb = dot(n, b0), vb = dot(v, b0), ne1 = dot(n, e1), ne2 = dot(n, e2), ve1 = dot(v, e1),
-         ve2 = dot(v, e2);
-    realv alpha_v = (realv)(t->alpha), cos_v_v = (realv)(cos_v);
-    int blocks = cols / BRDF_VECTOR_WIDTH;
-    real tot[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, comp[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-    for (int i = 0; i < rows; ++i) {
+    realv inv_d = rsqrt(dx * dx + dy * dy + dz * dz);
+    realv cos_l = (n.x * dx + n.y * dy + n.z * dz) * inv_d;
+    realv v_dot_l = (v.x * dx + v.y * dy + v.z * dz) * inv_d;
+    realv w = inv_d * inv_d * inv_d;
+    realv spec_w = spec_cos_v(alpha_v, cos_v_v, cos_l, v_dot_l) * w;
+    *gd = cos_l > (real)0 ? cos_l * w : (realv)(0);
+    *gs = spec_w;
+    *gw = spec_w * schlick_weight_v(sqrt(fmax(((real)1 + v_dot_l) * (real)0.5, (real)0)));
+}
+
+/* Kahan-adds the nine accumulators' lanes to the totals. */
+inline void add_row(real *tot, real *comp, const realv *acc)
+{
+    for (int k = 0; k < 9; ++k)
+        kahan_add(&tot[k], &comp[k], sum_lanes(acc[k]));
+}
+
+/* Block sums over a level's block rows [r0, r1) and columns [c0, c1), leaving out the hole of
+ * rows [hi0, hi1) and columns [hj0, hj1) (an empty hole: hi0 = hi1). Adds to tot / comp. */
+inline void block_sums(real3 n, real3 x, real3 v, realv alpha_v, realv cos_v_v, __global const real *geom,
+                       __global const real *levels, int cols, int r0, int r1, int c0, int c1, int hi0, int hi1,
+                       int hj0, int hj1, real *tot, real *comp)
+{
+    real3 s0 = load3(geom), e1 = load3(geom + 3), e2 = load3(geom + 6);
+    real3 b0 = s0 - x; /* d = b0 + u e1 + w e2 */
+    int q0 = c0 / BRDF_VECTOR_WIDTH, q1 = (c1 + BRDF_VECTOR_WIDTH - 1) / BRDF_VECTOR_WIDTH;
+    for (int i = r0; i < r1; ++i) {
         __global const real *row = levels + (size_t)i * 9 * cols;
+        int holed = i >= hi0 && i < hi1;
         realv acc[9];
         for (int k = 0; k < 9; ++k)
             acc[k] = (realv)(0);
-        for (int q = 0; q < blocks; ++q) {
+        for (int q = q0; q < q1; ++q) {
+            realv col = LANE_INDEX + (real)(q * BRDF_VECTOR_WIDTH);
+            realv keep = (col >= (real)c0 && col < (real)c1) ? (realv)(1) : (realv)(0);
+            if (holed)
+                keep = (col >= (real)hj0 && col < (real)hj1) ? (realv)(0) : keep;
             for (int c = 0; c < 3; ++c) {
-                realv e = vloadv(q, row + c * cols);
+                realv e = vloadv(q, row + c * cols) * keep;
                 realv u = vloadv(q, row + (3 + c) * cols), w2 = vloadv(q, row + (6 + c) * cols);
-                realv dx = b0.x + u * e1.x + w2 * e2.x, dy = b0.y + u * e1.y + w2 * e2.y,
-                      dz = b0.z + u * e1.z + w2 * e2.z;
-                realv inv_d = rsqrt(dx * dx + dy * dy + dz * dz);
-                realv cos_l = (nb + u * ne1 + w2 * ne2) * inv_d;
-                realv v_dot_l = (vb + u * ve1 + w2 * ve2) * inv_d;
-                realv w = inv_d * inv_d * inv_d;
-                realv spec_w = spec_cos_v(alpha_v, cos_v_v, cos_l, v_dot_l) * w;
-                realv schlick = schlick_weight_v(sqrt(fmax(((real)1 + v_dot_l) * (real)0.5, (real)0)));
-                acc[c] += (cos_l > (real)0 ? cos_l * w : (realv)(0)) * e;
-                acc[3 + c] += spec_w * e;
-                acc[6 + c] += spec_w * schlick * e;
+                realv gd, gs, gw;
+                direction_terms(b0.x + u * e1.x + w2 * e2.x, b0.y + u * e1.y + w2 * e2.y,
+                                b0.z + u * e1.z + w2 * e2.z, n, v, alpha_v, cos_v_v, &gd, &gs, &gw);
+                acc[c] += gd * e;
+                acc[3 + c] += gs * e;
+                acc[6 + c] += gw * e;
             }
         }
-        for (int k = 0; k < 9; ++k)
-            kahan_add(&tot[k], &comp[k], sum_lanes(acc[k]));
+        add_row(tot, comp, acc);
     }
-    *diffuse = (real3)(tot[0], tot[1], tot[2]);
-    *spec = (real3)(tot[3], tot[4], tot[5]);
-    *spec_s = (real3)(tot[6], tot[7], tot[8]);
+}
+
+/* exact_sums' samples over pattern rows [i0, i1) and sub-columns [s0, s1) only. Adds to tot / comp. */
+inline void window_sums(real3 n, real3 x, real3 v, realv alpha_v, realv cos_v_v, __global const real *geom,
+                        __global const real *emission, int hp, int wp, int ss, int wpad, int i0, int i1, int s0,
+                        int s1, real *tot, real *comp)
+{
+    real3 c0 = load3(geom), e1 = load3(geom + 3), e2 = load3(geom + 6);
+    real inv_cols = (real)1 / (real)(wp * ss), inv_rows = (real)1 / (real)(hp * ss);
+    int q0 = s0 / BRDF_VECTOR_WIDTH, q1 = (s1 + BRDF_VECTOR_WIDTH - 1) / BRDF_VECTOR_WIDTH;
+    for (int i = i0; i < i1; ++i) {
+        __global const real *row = emission + (size_t)i * 3 * wpad;
+        realv acc[9];
+        for (int k = 0; k < 9; ++k)
+            acc[k] = (realv)(0);
+        for (int q = q0; q < q1; ++q) {
+            realv col = LANE_INDEX + (real)(q * BRDF_VECTOR_WIDTH);
+            realv keep = (col >= (real)s0 && col < (real)s1) ? (realv)(1) : (realv)(0);
+            realv u = (col + (real)0.5) * inv_cols;
+            realv gd = 0, gs = 0, gw = 0;
+            for (int sb = 0; sb < ss; ++sb) {
+                real vrow = ((real)(i * ss + sb) + (real)0.5) * inv_rows;
+                real3 base = c0 + vrow * e2 - x;
+                realv d, s_, w_;
+                direction_terms(base.x + u * e1.x, base.y + u * e1.y, base.z + u * e1.z, n, v, alpha_v, cos_v_v,
+                                &d, &s_, &w_);
+                gd += d;
+                gs += s_;
+                gw += w_;
+            }
+            realv er = vloadv(q, row) * keep, eg = vloadv(q, row + wpad) * keep, eb = vloadv(q, row + 2 * wpad) * keep;
+            acc[0] += gd * er; acc[1] += gd * eg; acc[2] += gd * eb;
+            acc[3] += gs * er; acc[4] += gs * eg; acc[5] += gs * eb;
+            acc[6] += gw * er; acc[7] += gw * eg; acc[8] += gw * eb;
+        }
+        add_row(tot, comp, acc);
+    }
+}
+
+/* A window around the mirror point (mu, mv) in the screen's parameters, half-widths (du, dv), as
+ * block indices [*i0, *i1) x [*j0, *j1) of the level with `bsize` texels a block, clamped to the
+ * screen, and grown to hold the finer window [fi0, fi1) x [fj0, fj1) given in half-size blocks. */
+inline void mirror_window(real mu, real mv, real du, real dv, int bsize, int hp, int wp, int fi0, int fi1,
+                          int fj0, int fj1, int *i0, int *i1, int *j0, int *j1)
+{
+    int rows = (hp + bsize - 1) / bsize, cols = (wp + bsize - 1) / bsize;
+    *i0 = clamp((int)floor((mv - dv) * (real)hp / (real)bsize), 0, rows);
+    *i1 = clamp((int)ceil((mv + dv) * (real)hp / (real)bsize), 0, rows);
+    *j0 = clamp((int)floor((mu - du) * (real)wp / (real)bsize), 0, cols);
+    *j1 = clamp((int)ceil((mu + du) * (real)wp / (real)bsize), 0, cols);
+    if (fi1 > fi0 && fj1 > fj0) {
+        *i0 = min(*i0, fi0 / 2); *i1 = max(*i1, (fi1 + 1) / 2);
+        *j0 = min(*j0, fj0 / 2); *j1 = max(*j1, (fj1 + 1) / 2);
+    }
+    if (!(*i1 > *i0 && *j1 > *j0))
+        *i0 = *i1 = *j0 = *j1 = 0;
 }
 
 /* One texel of the adaptive render: its three sums and scale, as exact_sums (0: black). */
@@ -243,20 +320,60 @@ inline int adaptive_sums(const Texel *t, real3 x, __global const real *geom, __g
                          real texel_edge, real spacing, int hp, int wp, int ss, int wpad, real3 *diffuse,
                          real3 *spec, real3 *spec_s, real *scale)
 {
-    real3 c0 = load3(geom);
+    real3 c0 = load3(geom), e1 = load3(geom + 3), e2 = load3(geom + 6), n_light = load3(geom + 12);
     real3 v = normalize(load3(geom + 9) - x);
-    real h_x = dot(load3(geom + 12), x - c0);
-    real cos_v = dot(t->n, v);
+    real h_x = dot(n_light, x - c0);
+    real3 n = t->n;
+    real cos_v = dot(n, v);
     if (!(cos_v > (real)0 && h_x > (real)0))
         return 0;
-    real room = spacing * t->alpha * h_x / texel_edge; /* how many screen texels a sample may span */
-    int level = 0;
-    while (level < max_level && (real)(2 << level) <= room)
-        ++level;
-    if (level == 0)
+    real theta = texel_edge / h_x;
+    int base = 0; /* the finest level the texel needs: allowed at the lobe's peak */
+    while (base < max_level && (real)(2 << base) * theta <= spacing * t->alpha)
+        ++base;
+    real3 r = (real)2 * cos_v * n - v; /* the mirror direction */
+    real toward = -dot(n_light, r); /* > 0: the mirror ray meets the screen's plane */
+    int hierarchy = toward > (real)0 && base < max_level;
+    if (base == 0 && !hierarchy)
         return exact_sums(t, x, geom, emission, hp, wp, ss, wpad, diffuse, spec, spec_s, scale);
-    block_sums(t, x, v, cos_v, geom, levels + level_info[3 * level], level_info[3 * level + 1],
-               level_info[3 * level + 2], diffuse, spec, spec_s);
+    realv alpha_v = (realv)(t->alpha), cos_v_v = (realv)(cos_v);
+    real tot[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, comp[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+    real mu = 0, mv = 0, slant = 1;
+    if (hierarchy) {
+        real dist = h_x / toward;
+        real3 mirror = x + dist * r - c0;
+        mu = dot(mirror, e1) / dot(e1, e1);
+        mv = dot(mirror, e2) / dot(e2, e2);
+        slant = dist / toward; /* angle to distance on the screen's plane */
+    }
+    /* level k sums its region (the window where level k + 1 is not yet allowed, or the whole screen
+     * at the top level) less the hole the finer levels summed; windows are kept in the next
+     * level's blocks, so the hole of level k is the window of level k - 1 as it stands */
+    int wi0 = 0, wi1 = 0, wj0 = 0, wj1 = 0;
+    int top = hierarchy ? max_level : base;
+    for (int level = base; level <= top; ++level) {
+        int bsize = 1 << level;
+        int rows = (hp + bsize - 1) / bsize, cols = (wp + bsize - 1) / bsize;
+        int hi0 = wi0, hi1 = wi1, hj0 = wj0, hj1 = wj1; /* empty at the base level */
+        int i0 = 0, i1 = rows, j0 = 0, j1 = cols;
+        if (level < top) {
+            real radius = ((real)4 * (real)(2 << level) * theta / spacing + t->alpha) * slant;
+            mirror_window(mu, mv, radius / length(e1), radius / length(e2), 2 * bsize, hp, wp, wi0, wi1, wj0, wj1,
+                          &wi0, &wi1, &wj0, &wj1);
+            i0 = 2 * wi0; i1 = min(2 * wi1, rows); j0 = 2 * wj0; j1 = min(2 * wj1, cols);
+        }
+        if (!(i1 > i0 && j1 > j0))
+            continue;
+        if (level == 0)
+            window_sums(n, x, v, alpha_v, cos_v_v, geom, emission, hp, wp, ss, wpad, i0, i1, j0 * ss, j1 * ss,
+                        tot, comp);
+        else
+            block_sums(n, x, v, alpha_v, cos_v_v, geom, levels + level_info[3 * level], level_info[3 * level + 2],
+                       i0, i1, j0, j1, hi0, hi1, hj0, hj1, tot, comp);
+    }
+    *diffuse = (real3)(tot[0], tot[1], tot[2]);
+    *spec = (real3)(tot[3], tot[4], tot[5]);
+    *spec_s = (real3)(tot[6], tot[7], tot[8]);
     *scale = geom[15] * h_x;
     return 1;
 }

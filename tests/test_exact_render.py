@@ -465,11 +465,11 @@ def test_adaptive_render_matches_a_fine_reference_on_rough_texels_and_equals_the
     checker[2, 0::2, 1::2] = 1
     fine = render_exact(maps, checker, setup, supersample=3, precision="double")
     assert rel_err(render_exact_adaptive(maps, checker, setup, supersample=1, precision="double"), fine) < 1e-3
-    # glossy texels take the fixed rule's sums (L = 0) with the given supersampling
-    glossy = random_svbrdf(1, 4, 4, seed=22, roughness=(0.0, 0.05))
-    torch.testing.assert_close(render_exact_adaptive(glossy, pattern, setup, supersample=2, precision="double"),
-                               render_exact(glossy, pattern, setup, supersample=2, precision="double"),
-                               rtol=1e-12, atol=0)
+    # glossy texels: the fixed rule's samples near the mirror direction, coarser blocks away from it,
+    # against the fixed rule at the same supersampling everywhere
+    glossy = random_svbrdf(1, 6, 6, seed=22, roughness=(0.0, 0.1))
+    fixed = render_exact(glossy, pattern, setup, supersample=2, precision="double")
+    assert rel_err(render_exact_adaptive(glossy, pattern, setup, supersample=2, precision="double"), fixed) < 1e-3
     # max_level 0: the fixed rule everywhere
     torch.testing.assert_close(render_exact_adaptive(maps, pattern, setup, supersample=2, precision="double",
                                                      max_level=0),
