@@ -310,20 +310,25 @@ def render_exact_adaptive(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: Ca
                           supersample: int | None = None, precision: str = "float", parts: bool = False,
                           max_level: int | None = None) -> torch.Tensor:
     """:func:`render_exact` (``parts=True``: :func:`render_exact_parts`) with the screen summed as
-    coarsely as each texel's own lobe allows.
+    coarsely as each texel's lobe allows where each part of the screen lies.
 
-    The fixed rule samples every texel as finely as the glossiest one needs. Here a texel whose
-    specular lobe spans many screen texels sums the screen in blocks of ``2^L x 2^L`` texels (``L``
-    the largest with the block's angle at most :data:`AUTO_SPACING_FRACTION` of the lobe's width
-    ``alpha``, as the supersampling rule keeps its sub-samples, and ``L <= max_level``, by default
-    :func:`adaptive_max_level`: blocks of at most 1/32 of the screen's edge), each colour
-    channel of a block evaluated at that channel's emission-weighted centroid with the block's summed
-    emission: the midpoint rule's first-order term vanishes for any pattern inside a block, and
-    the second-order one is what the rule already bounds. Texels at ``L = 0`` are summed as
-    :func:`render_exact` sums them with ``supersample`` (``None``: its automatic choice). A rough
-    texel costs ``3 / 4^L`` of a ``supersample = 1`` one. Same arguments and result as
-    :func:`render_exact`; accuracy against it: ``tests/test_exact_render.py`` and BENCHMARKS.md
-    (exact-adaptive).
+    The fixed rule samples every texel's whole screen as finely as the glossiest texel's peak needs.
+    Here the screen is summed in blocks of ``2^L x 2^L`` pattern texels (``L = 0``: texels with
+    ``supersample`` sub-samples, as :func:`render_exact`), each colour channel of a block evaluated
+    at that channel's emission-weighted centroid with the block's summed emission: the midpoint
+    rule's first-order term vanishes for any pattern inside a block, and the second-order one is
+    what the sampling rule bounds. Level ``L`` is used where ``2^L theta <= AUTO_SPACING_FRACTION *
+    max(alpha, delta / 4)``: ``theta`` a screen texel's angle from the texel (at its distance to the
+    screen's plane), ``alpha`` its lobe's width, ``delta`` the angle from its mirror direction (the
+    GGX lobe varies on the scale ``delta / 4`` away from its peak). So a rough texel sums coarse
+    blocks everywhere, a glossy one fine samples in a window around its mirror point and coarser
+    blocks in rings beyond (kernels/exact_render.cl), up to ``max_level`` (default
+    :func:`adaptive_max_level`: blocks of at most 1/32 of the screen's edge, where the diffuse term's
+    variation over a block stays small). A texel whose mirror ray misses the screen's plane sums the
+    whole screen at its finest level. Same arguments and result as :func:`render_exact`
+    (``max_level=0``: its samples exactly); accuracy and speed against it: ``tests/test_exact_render.py``
+    and BENCHMARKS.md (exact-adaptive: 2e-4 on rough materials, within the fixed rule's own
+    supersampling error on glossy ones, 13.8x faster over 8 training materials).
     """
     precision = _check_precision(precision)
     maps = _check_svbrdf(svbrdf)

@@ -37,8 +37,8 @@ Renders use the exact renderer's automatic supersampling clamped at :data:`SUPER
 was 0.24 % off the automatic SS = 5, a tenth of the LTC renderer's error, in 14 s against 77 s;
 measured 2026-12-23 by hand, and ``tests/test_exact_pool.py`` holds the pool to 1e-3 of SS = 8 on
 small cases), in the adaptive form (``ltcrender.exact.render_exact_adaptive``, from 2026-12-24):
-texels whose lobe is wide sum the screen in blocks, 2e-4 off the fixed rule and many times
-faster on rough materials (BENCHMARKS.md exact-adaptive); files made before carry no
+the screen summed in blocks as coarse as each texel's lobe allows where they lie, within the
+fixed rule's supersampling error and 13.8x faster (BENCHMARKS.md exact-adaptive); files made before carry no
 ``renderer`` key and the fixed rule's image. Seeds are training seeds
 (``procedural.train_seed``); :data:`DEFAULT_SEED_START` keeps them apart from the benchmarks'
 tuning materials.
