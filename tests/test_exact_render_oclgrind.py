@@ -4,7 +4,8 @@
 "Oclgrind" (``LTCRENDER_DEVICE=Oclgrind`` is set as well, so that a run which somehow still saw
 PoCL fails instead of checking nothing). The script renders a tiny case (2 x 2 maps, batch 2,
 2 x 2 pattern; supersample 1 and 3, the latter exercising the zero-padded vector lanes) with
-``render_exact``, ``render_exact_scalar`` and ``render_point_light`` in float and double.
+``render_exact``, ``render_exact_scalar`` and ``render_point_light`` in float and double, and
+``render_exact_adaptive`` (image and parts) on a 16 x 16 pattern at block levels 1 and 2.
 
 Checks: oclgrind's memory checker (every out-of-bounds or invalid access is reported), its API
 checker and its data-race detector report nothing; the results equal the PoCL ones, so every
@@ -41,7 +42,7 @@ SCRIPT = textwrap.dedent(
     import torch
 
     from ltcrender import runtime
-    from ltcrender.exact import render_exact, render_exact_scalar, render_point_light
+    from ltcrender.exact import render_exact, render_exact_adaptive, render_exact_scalar, render_point_light
 
     def case():
         svbrdf = torch.zeros(2, 10, 2, 2, dtype=torch.float64)
@@ -67,6 +68,13 @@ SCRIPT = textwrap.dedent(
                 svbrdf, pattern, supersample=3, precision=precision).double().flatten().tolist()
             out[f"point_{precision}"] = render_point_light(
                 svbrdf, (0.1, -0.2, 0.9), 2.0, precision=precision).double().flatten().tolist()
+            # the adaptive form on a 16 x 16 pattern: levels 1 and 2, windows and holes
+            fine = torch.linspace(0, 1, 3 * 16 * 16, dtype=torch.float64).reshape(3, 16, 16).roll(37)
+            for level in (1, 2):
+                for parts in (False, True):
+                    out[f"adaptive_{precision}_{level}_{int(parts)}"] = render_exact_adaptive(
+                        svbrdf, fine, supersample=2, precision=precision, parts=parts,
+                        max_level=level).double().flatten().tolist()
         return out
 
     if __name__ == "__main__":
@@ -148,6 +156,10 @@ def test_kernels_clean_under_oclgrind_memory_api_and_race_checks(tmp_path):
         if key == "device":
             continue
         tol = 1e-12 if "double" in key else 2e-5
+        if key.startswith("adaptive_float"):
+            # float rounding of the mirror point may move a window's edge by a block: another valid
+            # sum, within the adaptive form's own discretisation error (BENCHMARKS.md exact-adaptive)
+            tol = 1e-3
         ours, ref = np.array(result[key]), np.array(values)
         assert ref.max() > 0
         assert np.allclose(ours, ref, rtol=tol, atol=tol * ref.max()), key
