@@ -58,12 +58,14 @@ def main() -> None:
              "renders (no noise), mean +- 1.96 s.e.; the gap is 'made later' - 'trained on' (two "
              "independent groups).", "",
              "| model | trained on | made later | gap |", "|---|---|---|---|"]
+    per_model = {}
     for entry in args.models:
         label, _, path = entry.partition("=")
         model = load_model(path)
         scores = {}
         for name, idx in index.items():
             scores[name] = per_material_average(predict_batched(model, pool.images[idx]), pool.maps[idx])
+        per_model[label] = scores
         a, b = scores["trained on"], scores["made later"]
         gap = float(b.mean() - a.mean())
         half = 1.96 * float((a.var() / len(a) + b.var() / len(b)).sqrt())
@@ -71,6 +73,16 @@ def main() -> None:
                  f"{1.96 * float(s.std() / len(s) ** 0.5):.4f}" for s in (a, b)]
         lines.append(f"| {label} | {cells[0]} | {cells[1]} | {gap:+.4f} +- {half:.4f} |")
         print(lines[-1], flush=True)
+    labels = list(per_model)
+    if len(labels) > 1:
+        lines += ["", f"Paired per material against {labels[0]!r} (the same materials; mean +- 1.96 s.e. of the "
+                  "differences):", "", "| model | trained on | made later |", "|---|---|---|"]
+        for label in labels[1:]:
+            cells = []
+            for name in index:
+                d = per_model[label][name] - per_model[labels[0]][name]
+                cells.append(f"{float(d.mean()):+.4f} +- {1.96 * float(d.std() / len(d) ** 0.5):.4f}")
+            lines.append(f"| {label} | {cells[0]} | {cells[1]} |")
     text = "## The exact pool: trained on, or made later (`benchmarks/pool_memorization.py`)\n\n" + "\n".join(lines)
     print(text)
     write_section(ROOT / "BENCHMARKS.md", "pool-memorization", text)
