@@ -5,11 +5,15 @@ saw them. A model from before the pool (the control) should score them alike.
 
 The split is the pool's size when the runs compared last loaded it (``--split``, the first that many
 materials by seed); ``--count`` materials of each group: evenly spaced below the split, the first
-ones above it. Each ``--models`` entry is ``LABEL=PATH``. Writes the section
+ones above it. With ``--holdout DIR`` the second group is instead a pool no run trains on, made
+under the same capture from seeds apart from the pool's (``svbrdf-exact-pool --out
+runs/exact_holdout_v2 --start 790000000 --count 200``), which later pool growth cannot reach.
+Each ``--models`` entry is ``LABEL=PATH``. Writes the section
 <!-- pool-memorization:begin --> ... <!-- pool-memorization:end --> of BENCHMARKS.md.
 
     python benchmarks/pool_memorization.py --split 462 --models "step 24000=/tmp/m24000.pt" \\
         "step 50316=/tmp/main_models/shipped_v2_50316.pt" [--pool runs/exact_pool_v2] [--count 120]
+        [--holdout runs/exact_holdout_v2]
 """
 
 from __future__ import annotations
@@ -46,15 +50,25 @@ def main() -> None:
     p.add_argument("--split", type=int, required=True, help="the pool's size when the runs last loaded it")
     p.add_argument("--pool", default="runs/exact_pool_v2")
     p.add_argument("--count", type=int, default=120)
+    p.add_argument("--holdout", default=None, help="a pool no run trains on, for the second group")
     args = p.parse_args()
-    pool, _, _ = load_pool_as_made(ROOT / args.pool)
+    pool, pattern, setup = load_pool_as_made(ROOT / args.pool)
     index = groups(len(pool), args.split, args.count)
-    lines = [f"Command: `python benchmarks/pool_memorization.py --split {args.split} --count {args.count} "
+    sources = {"trained on": pool, "made later": pool}
+    if args.holdout:
+        held, held_pattern, held_setup = load_pool_as_made(ROOT / args.holdout)
+        if not (torch.equal(held_pattern, pattern) and held_setup.to_dict() == setup.to_dict()):
+            raise SystemExit(f"{args.holdout} was made under another capture than {args.pool}")
+        index["made later"] = list(range(min(args.count, len(held))))
+        sources["made later"] = held
+    holdout = f" --holdout {args.holdout}" if args.holdout else ""
+    lines = [f"Command: `python benchmarks/pool_memorization.py --split {args.split} --count {args.count}{holdout} "
              f"--models {' '.join(repr(m) for m in args.models)}`; pool `{args.pool}` ({len(pool)} materials; "
              f"group 'trained on': {len(index['trained on'])} of its first {args.split}, seeds "
              f"{pool.seeds[index['trained on'][0]]}..{pool.seeds[index['trained on'][-1]]}; 'made later': "
-             f"{len(index['made later'])}, seeds {pool.seeds[index['made later'][0]]}.."
-             f"{pool.seeds[index['made later'][-1]]}). Average map RMSE per material on the pool's exact "
+             f"{len(index['made later'])}{' of ' + args.holdout if args.holdout else ''}, seeds "
+             f"{sources['made later'].seeds[index['made later'][0]]}.."
+             f"{sources['made later'].seeds[index['made later'][-1]]}). Average map RMSE per material on the exact "
              "renders (no noise), mean +- 1.96 s.e.; the gap is 'made later' - 'trained on' (two "
              "independent groups).", "",
              "| model | trained on | made later | gap |", "|---|---|---|---|"]
@@ -64,7 +78,8 @@ def main() -> None:
         model = load_model(path)
         scores = {}
         for name, idx in index.items():
-            scores[name] = per_material_average(predict_batched(model, pool.images[idx]), pool.maps[idx])
+            source = sources[name]
+            scores[name] = per_material_average(predict_batched(model, source.images[idx]), source.maps[idx])
         per_model[label] = scores
         a, b = scores["trained on"], scores["made later"]
         gap = float(b.mean() - a.mean())
