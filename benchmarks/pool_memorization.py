@@ -51,6 +51,8 @@ def main() -> None:
     p.add_argument("--pool", default="runs/exact_pool_v2")
     p.add_argument("--count", type=int, default=120)
     p.add_argument("--holdout", default=None, help="a pool no run trains on, for the second group")
+    p.add_argument("--section", default="pool-memorization", help="the BENCHMARKS.md section written")
+    p.add_argument("--title", default="trained on, or made later", help="the section's title")
     args = p.parse_args()
     pool, pattern, setup = load_pool_as_made(ROOT / args.pool)
     index = groups(len(pool), args.split, args.count)
@@ -62,6 +64,8 @@ def main() -> None:
         index["made later"] = list(range(min(args.count, len(held))))
         sources["made later"] = held
     holdout = f" --holdout {args.holdout}" if args.holdout else ""
+    if args.section != "pool-memorization":
+        holdout += f" --section {args.section} --title {args.title!r}"
     lines = [f"Command: `python benchmarks/pool_memorization.py --split {args.split} --count {args.count}{holdout} "
              f"--models {' '.join(repr(m) for m in args.models)}`; pool `{args.pool}` ({len(pool)} materials; "
              f"group 'trained on': {len(index['trained on'])} of its first {args.split}, seeds "
@@ -98,9 +102,9 @@ def main() -> None:
                 d = per_model[label][name] - per_model[labels[0]][name]
                 cells.append(f"{float(d.mean()):+.4f} +- {1.96 * float(d.std() / len(d) ** 0.5):.4f}")
             lines.append(f"| {label} | {cells[0]} | {cells[1]} |")
-    text = "## The exact pool: trained on, or made later (`benchmarks/pool_memorization.py`)\n\n" + "\n".join(lines)
+    text = f"## The exact pool: {args.title} (`benchmarks/pool_memorization.py`)\n\n" + "\n".join(lines)
     print(text)
-    write_section(ROOT / "BENCHMARKS.md", "pool-memorization", text)
+    write_section(ROOT / "BENCHMARKS.md", args.section, text)
 
 
 if __name__ == "__main__":
