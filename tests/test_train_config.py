@@ -84,3 +84,13 @@ def test_a_refused_resume_leaves_the_runs_config_and_logs(tmp_path):
         training.train(other, resume=True)
     assert {name: (tmp_path / name).read_bytes() for name in before} == before
     assert torch.load(tmp_path / "checkpoint.pt", weights_only=True)["step"] == 1
+
+
+def test_every_config_in_the_repository_loads():
+    # the experiment configs are how arms are started and repeated: a typo in one must fail here
+    root = Path(__file__).resolve().parents[1] / "configs"
+    paths = sorted(root.glob("*.toml")) + sorted((root / "experiments").glob("*.toml"))
+    assert len(paths) > 10
+    for path in paths:
+        config = training.load_config(path)
+        assert config.steps > 0, path
