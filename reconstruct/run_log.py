@@ -67,7 +67,8 @@ class RunLog:
 
     ``config.toml`` is written on creation; ``log.csv`` and ``validation.csv`` start with their
     header, or on ``resume`` keep their rows up to ``step`` (the checkpoint's); so does
-    ``validation_exact.csv`` (``val_exact``), made by its first row.
+    ``validation_exact.csv`` (``val_exact``) and ``validation_holdout.csv`` (``val_holdout``), made
+    by their first rows.
     """
 
     def __init__(self, out: str | os.PathLike, config_toml: str, step: int = 0, resume: bool = False,
@@ -75,12 +76,14 @@ class RunLog:
         self.out = Path(out)
         self.log_path, self.val_path = self.out / "log.csv", self.out / "validation.csv"
         self.val_exact_path = self.out / "validation_exact.csv"
+        self.val_holdout_path = self.out / "validation_holdout.csv"
         write_text(self.out / "config.toml", config_toml)
-        if self.val_exact_path.exists():
-            if resume:
-                truncate_csv(self.val_exact_path, step)
-            else:
-                self.val_exact_path.unlink()
+        for path in (self.val_exact_path, self.val_holdout_path):
+            if path.exists():
+                if resume:
+                    truncate_csv(path, step)
+                else:
+                    path.unlink()
         for path, fields in ((self.log_path, CSV_FIELDS), (self.val_path, VALIDATION_FIELDS)):
             if resume:
                 truncate_csv(path, step)
@@ -117,6 +120,12 @@ class RunLog:
         if not self.val_exact_path.exists():
             write_text(self.val_exact_path, csv_line(VALIDATION_FIELDS))
         self._validation_row(self.val_exact_path, "validation_exact", step, rmse)
+
+    def validation_holdout(self, step: int, rmse: Mapping[str, float]) -> None:
+        """A row of validation_holdout.csv (a held-apart exact pool's materials, ``val_holdout``)."""
+        if not self.val_holdout_path.exists():
+            write_text(self.val_holdout_path, csv_line(VALIDATION_FIELDS))
+        self._validation_row(self.val_holdout_path, "validation_holdout", step, rmse)
 
     def _validation_row(self, path: Path, tag: str, step: int, rmse: Mapping[str, float]) -> None:
         append_line(path, csv_line([step] + [f"{rmse[k]:.5f}" for k in VALIDATION_FIELDS[1:]]))

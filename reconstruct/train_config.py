@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import tomllib
 
@@ -89,6 +90,12 @@ class TrainConfig:
     # also validate on the validation materials' exact renders (made once into the run folder's
     # validation_exact_inputs.pt; the pattern must not change): validation_exact.csv
     val_exact: bool = False
+    # also validate on the first val_holdout_count materials of an exact pool no run trains on (made
+    # under this run's capture from seeds apart from exact_pool's, e.g. svbrdf-exact-pool --out
+    # runs/exact_holdout_v2 --start 790000000 --count 200): validation_holdout.csv, the generalisation
+    # that the pool's own materials, learned by heart, cannot show
+    val_holdout: str = ""
+    val_holdout_count: int = 64
     perturb: bool = False  # capture-perturbation augmentation (paper Fig. 5)
     perturb_shift: float = 0.02  # std of the screen shift, fraction of l
     perturb_tilt: float = 0.02  # std of the screen tilt, radians
@@ -160,6 +167,13 @@ class TrainConfig:
             if self.renderer == "oracle" or self.pattern == "point":
                 raise InputError("config: render_gap corrects the OpenCL renderer's screen images (not the oracle's, "
                                  "nor the point light's)")
+        if self.val_holdout and not self.pattern_fixed:
+            raise InputError("config: val_holdout needs a screen pattern that does not change (pattern_lr = 0 for a "
+                             "learned one): the held-apart pool is rendered under one pattern")
+        if self.val_holdout and self.exact_pool and Path(self.val_holdout).resolve() == Path(self.exact_pool).resolve():
+            raise InputError("config: val_holdout must be a pool the run does not train on, not exact_pool")
+        if self.val_holdout_count <= 0:
+            raise InputError(f"config: val_holdout_count must be a positive integer, got {self.val_holdout_count!r}")
         if self.val_exact and not self.pattern_fixed:
             raise InputError("config: val_exact needs a screen pattern that does not change (pattern_lr = 0 for a "
                              "learned one): the exact validation inputs are rendered once")

@@ -39,7 +39,10 @@ old diffuse's tone) over its normals and roughness, with the exact image compose
 parts (``ltcrender.exact.render_exact_parts``' form; samples without parts keep theirs). The noise and the
 losses treat pooled samples as any other. ``val_exact = true``
 validates on the validation materials' exact renders as well (rendered once into the run folder,
-``validation_exact.csv``): the online inputs' validation cannot see what the pool is for.
+``validation_exact.csv``): the online inputs' validation cannot see what the pool is for. ``val_holdout
+= "FOLDER"`` validates on an exact pool no run trains on as well (``validation_holdout.csv``): the
+pool's own materials are learned by heart, so generalisation on the training distribution with
+exact inputs shows there.
 
 The render gap (``render_gap = "FILE"``, off by default): every online render is corrected towards
 the exact renderer's by a model fitted to an exact pool's pairs (``svbrdf-fit-gap``,
@@ -206,6 +209,7 @@ class Trainer:
         self.exact_pool = None  # exact_pool.ExactPool, loaded by the first step (after a resume's pattern)
         self.gap_model = None  # render_gap.RenderGapModel, loaded by the first online render
         self.val_exact_images = None  # validate_exact's inputs, made or loaded by its first call
+        self.holdout = None  # validate_holdout's (images, maps), loaded by its first call
 
     # ----------------------------------------------------------------- pieces
     def pattern(self) -> torch.Tensor:
@@ -435,13 +439,26 @@ class Trainer:
         self.val_images = image.cpu()  # the oracle's are on the device
         return self._validation_rmse(image)
 
-    def _validation_rmse(self, images: torch.Tensor) -> dict[str, float]:
-        """Map RMSE of the shipped network's maps from ``images`` of the validation materials."""
+    def _validation_rmse(self, images: torch.Tensor, maps: torch.Tensor | None = None) -> dict[str, float]:
+        """Map RMSE of the shipped network's maps from ``images`` of ``maps`` (default: the
+        validation materials)."""
         preds = []
         for i in range(0, len(images), 8):
             with self.autocast():
                 preds.append(self.shipped_net()(self.net_input(self.staging.to_device(images[i:i + 8]))).float().cpu())
-        return map_rmse(torch.cat(preds), self.val_maps)
+        return map_rmse(torch.cat(preds), self.val_maps if maps is None else maps)
+
+    @torch.no_grad()
+    def validate_holdout(self) -> dict[str, float]:
+        """Map RMSE on the first ``val_holdout_count`` materials of the held-apart exact pool
+        ``val_holdout`` (checked against this run's capture as any pool), from their exact images."""
+        c = self.config
+        if self.holdout is None:
+            pool = load_pool(c.val_holdout, self.current_pattern(), self.setup, c.size, c.families, with_parts=False,
+                             lazy=True)
+            index = list(range(min(c.val_holdout_count, len(pool))))
+            self.holdout = (pool.images[index], pool.maps[index])
+        return self._validation_rmse(*self.holdout)
 
     @torch.no_grad()
     def validate_exact(self) -> dict[str, float]:
@@ -595,6 +612,8 @@ def _loop(trainer: Trainer, config: TrainConfig, log: RunLog | None,
                 row["validation"] = val
                 if config.val_exact:
                     log.validation_exact(step, trainer.validate_exact())
+                if config.val_holdout:
+                    log.validation_holdout(step, trainer.validate_holdout())
             if step % config.image_every == 0 or step == config.steps:
                 log.images(step, trainer.current_pattern(),
                            trainer.val_images[0] if trainer.val_images is not None else None)

@@ -12,6 +12,7 @@ from ltcrender import render
 from ltcrender.exact import render_exact
 from ltcrender.geometry import CaptureSetup
 from reconstruct import exact_pool, procedural, training
+from reconstruct.metrics import map_rmse
 from svbrdf_base.errors import InputError
 
 SIZE, SEEDS = 8, [700_000_000, 700_000_001, 700_000_002]
@@ -306,3 +307,26 @@ def test_a_lazily_loaded_pool_reads_the_same_tensors_as_the_eager_one(tmp_path):
         for field in ("maps", "images", "parts", "has_parts"):
             assert torch.equal(getattr(lazy, field)[index], getattr(eager, field)[index])
     assert exact_pool.load_pool(tmp_path, pattern, setup, SIZE, "v2", with_parts=False, lazy=True).parts is None
+
+
+def test_val_holdout_validates_on_a_held_apart_pool(tmp_path):
+    config = tiny_config(tmp_path / "run", 2, pattern="constant", val_holdout=str(tmp_path / "held"),
+                         val_holdout_count=2, families="v2")
+    trainer = training.Trainer(config)
+    exact_pool.extend_pool(tmp_path / "held", trainer.current_pattern(), trainer.setup, SEEDS, 16, "v2")
+    trainer.close()
+    trainer = training.train(config)
+    rows = (tmp_path / "run" / "validation_holdout.csv").read_text().splitlines()
+    assert rows[0] == "step,normal,diffuse,roughness,specular,average" and rows[1].startswith("2,")
+    held = exact_pool.load_pool(tmp_path / "held", trainer.current_pattern(), trainer.setup, 16, "v2")
+    with torch.no_grad():
+        want = map_rmse(trainer.shipped_net()(held.images[:2]), held.maps[:2])
+    assert float(rows[1].split(",")[-1]) == pytest.approx(want["average"], abs=1e-5)
+    training.train(tiny_config(tmp_path / "run", 4, pattern="constant", val_holdout=str(tmp_path / "held"),
+                               val_holdout_count=2, families="v2"), resume=True)
+    rows = (tmp_path / "run" / "validation_holdout.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["2", "4"]
+    with pytest.raises(InputError, match="val_holdout"):
+        tiny_config(tmp_path, 1, pattern="constant", val_holdout="p", exact_pool="p", exact_fraction=0.5)
+    with pytest.raises(InputError, match="val_holdout"):
+        tiny_config(tmp_path, 1, val_holdout="p")  # a learned pattern that trains
