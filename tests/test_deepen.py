@@ -48,7 +48,7 @@ def test_a_deepened_checkpoint_computes_the_same_maps_and_takes_the_same_next_st
     deep_params = dict(deep.net.named_parameters())
     for name, p in base.net.named_parameters():
         torch.testing.assert_close(deep_params[name], p, rtol=1e-5, atol=1e-7)
-    assert float(deep_params["middle.2.beta"].abs().max()) > 0
+    assert float(deep_params["middle.2.beta"].detach().abs().max()) > 0
     base.close(), deep.close()
 
 
