@@ -34,7 +34,7 @@ from benchmarks_md import write_section
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ltcrender.exact import render_point_light  # noqa: E402
+from ltcrender.exact import render_exact_adaptive, render_point_light  # noqa: E402
 from reconstruct import baselines, load_model, outside_set, procedural  # noqa: E402
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
@@ -59,21 +59,25 @@ def capture_identity(model) -> tuple[bytes, str, dict]:
     return model.pattern.numpy().tobytes(), model.pattern_kind.split(":")[0], model.setup.to_dict()
 
 
-def exact_inputs(model, maps: torch.Tensor, seeds: list, cache: Path) -> tuple[torch.Tensor, bool]:
+def exact_inputs(model, maps: torch.Tensor, seeds: list, cache: Path,
+                 adaptive: bool = False) -> tuple[torch.Tensor, bool]:
     """The exact-rendered inputs of ``maps [B, 10, H, W]`` under the model's pattern and setup (the
     point light for a point-light model), through :func:`exact_renders`."""
-    return exact_renders(maps, seeds, model.pattern, model.setup, model.pattern_kind, cache)
+    return exact_renders(maps, seeds, model.pattern, model.setup, model.pattern_kind, cache, adaptive)
 
 
 def exact_renders(maps: torch.Tensor, names: list, pattern: torch.Tensor, setup, kind: str,
-                  cache: Path) -> tuple[torch.Tensor, bool]:
+                  cache: Path, adaptive: bool = False) -> tuple[torch.Tensor, bool]:
     """``maps [B, 10, H, W]`` (named by ``names``: held-out seeds or outside-set names, for the
     progress lines) rendered by the exact renderer under ``pattern`` and ``setup`` (``kind`` as in
     ``patterns.render_under``), one cache file per material under ``cache``, keyed by the material's
     own bytes and the capture (so any subset or superset of a set shares them, and a changed
-    material is never served stale); and whether all of them came from the cache."""
+    material is never served stale); and whether all of them came from the cache. ``adaptive``:
+    by ``ltcrender.exact.render_exact_adaptive`` at the automatic supersampling (within the fixed
+    rule's own sampling error, many times faster: BENCHMARKS.md exact-adaptive), cached apart."""
     capture = hashlib.sha1(pattern.detach().float().numpy().tobytes()
-                           + repr((kind.split(":")[0], setup.to_dict())).encode()).digest()
+                           + repr((kind.split(":")[0], setup.to_dict())).encode()
+                           + (b"render_exact_adaptive" if adaptive else b"")).digest()
     images, all_cached = [], True
     for name, one in zip(names, maps, strict=True):
         one = one[None].contiguous()
@@ -84,7 +88,10 @@ def exact_renders(maps: torch.Tensor, names: list, pattern: torch.Tensor, setup,
             continue
         all_cached = False
         start = time.perf_counter()
-        image = render_images(one, pattern, setup, "exact", kind=kind)
+        if adaptive and kind != "point":
+            image = render_exact_adaptive(one, pattern.detach(), setup).float()
+        else:
+            image = render_images(one, pattern, setup, "exact", kind=kind)
         print(f"  exact render of {name}: {time.perf_counter() - start:.1f} s", flush=True)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + f".tmp-{os.getpid()}")

@@ -99,6 +99,8 @@ def main() -> None:
     p.add_argument("--section", default="ship-test", help="the BENCHMARKS.md section written (another for "
                    "comparisons that are not a ship decision)")
     p.add_argument("--title", default="a candidate model against the shipped one", help="the section's title")
+    p.add_argument("--adaptive", action="store_true", help="exact inputs by the exact renderer's adaptive form "
+                   "(cached apart; cheap enough for hundreds of held-out materials)")
     args = p.parse_args()
     shipped, candidate = load_model(args.shipped), load_model(args.candidate)
     size = int(shipped.info.get("size", 128))
@@ -110,7 +112,7 @@ def main() -> None:
     for key, (names, maps) in sets.items():
         scores[key], relit[key] = {}, {}
         for label, model in (("shipped", shipped), ("candidate", candidate)):
-            images, _ = exact_inputs(model, maps, names, Path(args.cache))
+            images, _ = exact_inputs(model, maps, names, Path(args.cache), args.adaptive)
             pred = predict_batched(model, images)
             scores[key][label] = per_material_average(pred, maps)
             relit[key][label] = per_material_relight(pred, maps, model.setup)
@@ -118,7 +120,8 @@ def main() -> None:
     ships, why = ship_decision(differences)
     lines = [f"Command: `python benchmarks/ship_test.py --candidate {args.candidate}"
              f"{' --shipped ' + args.shipped if args.shipped else ''} --count {args.count} --v2-count "
-             f"{args.v2_count}{' --section ' + args.section if args.section != 'ship-test' else ''}`; "
+             f"{args.v2_count}{' --section ' + args.section if args.section != 'ship-test' else ''}"
+             f"{' --adaptive' if args.adaptive else ''}`; "
              f"shipped: {shipped.info}; candidate: {candidate.info}. Average map RMSE per "
              "material on exact-rendered inputs; difference = candidate - shipped, mean +- 1.96 s.e.", "",
              "| set | materials | shipped | candidate | paired difference | candidate better on |",
