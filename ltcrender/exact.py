@@ -325,7 +325,8 @@ def render_exact_adaptive(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: Ca
     blocks in rings beyond (kernels/exact_render.cl), up to ``max_level`` (default
     :func:`adaptive_max_level`: blocks of at most 1/32 of the screen's edge, where the diffuse term's
     variation over a block stays small). A texel whose mirror ray misses the screen's plane sums the
-    whole screen at its finest level. Same arguments and result as :func:`render_exact`
+    whole screen at its finest level. Same arguments (but ``points``: the sample square only) and result as
+    :func:`render_exact`
     (``max_level=0``: its samples exactly); accuracy and speed against it: ``tests/test_exact_render.py``
     and BENCHMARKS.md (exact-adaptive: 2e-4 on rough materials, within the fixed rule's own
     supersampling error on glossy ones, 13.8x faster over 8 training materials).
