@@ -74,31 +74,23 @@ inline void store_rgb(__global real *out, int b, int p, int hw, real3 c)
     o[2 * hw] = c.z;
 }
 
-/* The module comment's three sums at texel t (world point x), each per colour channel, and the
- * pixel's scale intensity dA h_x: *diffuse = sum w cos_l E, *spec = sum w spec E,
- * *spec_s = sum w spec S E. Returns 0 (sums unset) below the shading horizon or behind the screen,
- * where the pixel is black. */
-inline int exact_sums(const Texel *t, real3 x, __global const real *geom, __global const real *emission,
-                      int hp, int wp, int ss, int wpad, real3 *diffuse, real3 *spec, real3 *spec_s,
-                      real *scale)
+/* The module comment's samples at texel n (world point x, view v) over pattern rows [i0, i1) and
+ * sub-columns [s0, s1) (lanes outside are masked), added to the nine totals tot / comp:
+ * sum w cos_l E_c, sum w spec E_c, sum w spec S E_c. */
+inline void screen_sums(real3 n, real3 x, real3 v, realv alpha_v, realv cos_v_v, __global const real *geom,
+                        __global const real *emission, int hp, int wp, int ss, int wpad, int i0, int i1, int s0,
+                        int s1, real *tot, real *comp)
 {
     real3 c0 = load3(geom), e1 = load3(geom + 3), e2 = load3(geom + 6);
-    real3 v = normalize(load3(geom + 9) - x);
-    real h_x = dot(load3(geom + 12), x - c0);
-    real cos_v = dot(t->n, v);
-    if (!(cos_v > (real)0 && h_x > (real)0))
-        return 0;
-    real3 n = t->n;
     real ne = dot(n, e1), ve = dot(v, e1);
     real inv_cols = (real)1 / (real)(wp * ss), inv_rows = (real)1 / (real)(hp * ss);
-    realv alpha_v = (realv)(t->alpha), cos_v_v = (realv)(cos_v);
-    int blocks = wpad / BRDF_VECTOR_WIDTH;
-    /* totals of  sum w cos_l E_c, sum w spec E_c, sum w spec S E_c  and their compensations */
-    real tot[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, comp[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-    for (int i = 0; i < hp; ++i) {
+    int q0 = s0 / BRDF_VECTOR_WIDTH, q1 = (s1 + BRDF_VECTOR_WIDTH - 1) / BRDF_VECTOR_WIDTH;
+    for (int i = i0; i < i1; ++i) {
         __global const real *row = emission + (size_t)i * 3 * wpad;
         realv rd_r = 0, rd_g = 0, rd_b = 0, rs_r = 0, rs_g = 0, rs_b = 0, rw_r = 0, rw_g = 0, rw_b = 0;
-        for (int q = 0; q < blocks; ++q) {
+        for (int q = q0; q < q1; ++q) {
+            realv col = LANE_INDEX + (real)(q * BRDF_VECTOR_WIDTH);
+            realv keep = (col >= (real)s0 && col < (real)s1) ? (realv)(1) : (realv)(0);
             realv u = (LANE_INDEX + ((real)(q * BRDF_VECTOR_WIDTH) + (real)0.5)) * inv_cols;
             realv gd = 0, gs = 0, gw = 0;
             for (int sb = 0; sb < ss; ++sb) {
@@ -116,7 +108,8 @@ inline int exact_sums(const Texel *t, real3 x, __global const real *geom, __glob
                 gs += spec_w;
                 gw += spec_w * schlick;
             }
-            realv er = vloadv(q, row), eg = vloadv(q, row + wpad), eb = vloadv(q, row + 2 * wpad);
+            /* masked lanes: no emission (x 1 leaves the others exact) */
+            realv er = vloadv(q, row) * keep, eg = vloadv(q, row + wpad) * keep, eb = vloadv(q, row + 2 * wpad) * keep;
             rd_r += gd * er; rd_g += gd * eg; rd_b += gd * eb;
             rs_r += gs * er; rs_g += gs * eg; rs_b += gs * eb;
             rw_r += gw * er; rw_g += gw * eg; rw_b += gw * eb;
@@ -131,11 +124,47 @@ inline int exact_sums(const Texel *t, real3 x, __global const real *geom, __glob
         kahan_add(&tot[7], &comp[7], sum_lanes(rw_g));
         kahan_add(&tot[8], &comp[8], sum_lanes(rw_b));
     }
+}
+
+/* The three sums at texel t (world point x) over the whole screen, each per colour channel, and
+ * the pixel's scale intensity dA h_x: *diffuse = sum w cos_l E, *spec = sum w spec E,
+ * *spec_s = sum w spec S E. Returns 0 (sums unset) below the shading horizon or behind the screen,
+ * where the pixel is black. */
+inline int exact_sums(const Texel *t, real3 x, __global const real *geom, __global const real *emission,
+                      int hp, int wp, int ss, int wpad, real3 *diffuse, real3 *spec, real3 *spec_s,
+                      real *scale)
+{
+    real3 c0 = load3(geom);
+    real3 v = normalize(load3(geom + 9) - x);
+    real h_x = dot(load3(geom + 12), x - c0);
+    real cos_v = dot(t->n, v);
+    if (!(cos_v > (real)0 && h_x > (real)0))
+        return 0;
+    real tot[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, comp[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+    screen_sums(t->n, x, v, (realv)(t->alpha), (realv)(cos_v), geom, emission, hp, wp, ss, wpad, 0, hp, 0, wp * ss,
+                tot, comp);
     *diffuse = (real3)(tot[0], tot[1], tot[2]);
     *spec = (real3)(tot[3], tot[4], tot[5]);
     *spec_s = (real3)(tot[6], tot[7], tot[8]);
     *scale = geom[15] * h_x;
     return 1;
+}
+
+/* A pixel's output from its sums: the image (parts = 0, out [B, 3, H, W]) or the albedo parts
+ * (parts = 1, out [B, 9, H, W] = [3 B, 3, H, W]: item b's images are store_rgb's items 3 b + k);
+ * black where lit = 0. */
+inline void store_sums(__global real *out, int b, int p, int hw, const Texel *t, int lit, real3 diffuse,
+                       real3 spec, real3 spec_s, real scale, int parts)
+{
+    real3 black = (real3)(0, 0, 0);
+    if (parts) {
+        store_rgb(out, 3 * b, p, hw, lit ? diffuse * (INV_PI_R * scale) : black);
+        store_rgb(out, 3 * b + 1, p, hw, lit ? (spec - spec_s) * scale : black);
+        store_rgb(out, 3 * b + 2, p, hw, lit ? spec_s * scale : black);
+    } else {
+        real3 c = t->kd * INV_PI_R * diffuse + t->ks * spec + ((real)1 - t->ks) * spec_s;
+        store_rgb(out, b, p, hw, lit ? c * scale : black);
+    }
 }
 
 __kernel void render_exact(__global const real *svbrdf, __global const real *points,
@@ -149,15 +178,11 @@ __kernel void render_exact(__global const real *svbrdf, __global const real *poi
         return;
     int b = g / hw, p = g - b * hw;
     Texel t = load_texel(svbrdf, b, p, hw);
-    real3 diffuse, spec, spec_s;
-    real scale;
-    if (!exact_sums(&t, load3(points + 3 * p), geom, emission, hp, wp, ss, wpad, &diffuse, &spec, &spec_s,
-                    &scale)) {
-        store_rgb(out, b, p, hw, (real3)(0, 0, 0));
-        return;
-    }
-    real3 c = t.kd * INV_PI_R * diffuse + t.ks * spec + ((real)1 - t.ks) * spec_s;
-    store_rgb(out, b, p, hw, c * scale);
+    real3 diffuse = 0, spec = 0, spec_s = 0;
+    real scale = 0;
+    int lit = exact_sums(&t, load3(points + 3 * p), geom, emission, hp, wp, ss, wpad, &diffuse, &spec, &spec_s,
+                         &scale);
+    store_sums(out, b, p, hw, &t, lit, diffuse, spec, spec_s, scale, 0);
 }
 
 /* render_exact taken apart in the albedos: the pixel is affine in kd and ks at a fixed normal and
@@ -177,11 +202,9 @@ __kernel void render_exact_parts(__global const real *svbrdf, __global const rea
     Texel t = load_texel(svbrdf, b, p, hw);
     real3 diffuse = 0, spec = 0, spec_s = 0;
     real scale = 0;
-    exact_sums(&t, load3(points + 3 * p), geom, emission, hp, wp, ss, wpad, &diffuse, &spec, &spec_s, &scale);
-    /* [B, 9, H, W] is [3 B, 3, H, W]: item b's three images are store_rgb's items 3 b + k */
-    store_rgb(out, 3 * b, p, hw, diffuse * (INV_PI_R * scale));
-    store_rgb(out, 3 * b + 1, p, hw, (spec - spec_s) * scale);
-    store_rgb(out, 3 * b + 2, p, hw, spec_s * scale);
+    int lit = exact_sums(&t, load3(points + 3 * p), geom, emission, hp, wp, ss, wpad, &diffuse, &spec, &spec_s,
+                         &scale);
+    store_sums(out, b, p, hw, &t, lit, diffuse, spec, spec_s, scale, 1);
 }
 
 /* The adaptive form (render_exact_adaptive). The screen is summed in blocks of 2^L x 2^L pattern
@@ -258,43 +281,6 @@ inline void block_sums(real3 n, real3 x, real3 v, realv alpha_v, realv cos_v_v, 
     }
 }
 
-/* exact_sums' samples over pattern rows [i0, i1) and sub-columns [s0, s1) only. Adds to tot / comp. */
-inline void window_sums(real3 n, real3 x, real3 v, realv alpha_v, realv cos_v_v, __global const real *geom,
-                        __global const real *emission, int hp, int wp, int ss, int wpad, int i0, int i1, int s0,
-                        int s1, real *tot, real *comp)
-{
-    real3 c0 = load3(geom), e1 = load3(geom + 3), e2 = load3(geom + 6);
-    real inv_cols = (real)1 / (real)(wp * ss), inv_rows = (real)1 / (real)(hp * ss);
-    int q0 = s0 / BRDF_VECTOR_WIDTH, q1 = (s1 + BRDF_VECTOR_WIDTH - 1) / BRDF_VECTOR_WIDTH;
-    for (int i = i0; i < i1; ++i) {
-        __global const real *row = emission + (size_t)i * 3 * wpad;
-        realv acc[9];
-        for (int k = 0; k < 9; ++k)
-            acc[k] = (realv)(0);
-        for (int q = q0; q < q1; ++q) {
-            realv col = LANE_INDEX + (real)(q * BRDF_VECTOR_WIDTH);
-            realv keep = (col >= (real)s0 && col < (real)s1) ? (realv)(1) : (realv)(0);
-            realv u = (col + (real)0.5) * inv_cols;
-            realv gd = 0, gs = 0, gw = 0;
-            for (int sb = 0; sb < ss; ++sb) {
-                real vrow = ((real)(i * ss + sb) + (real)0.5) * inv_rows;
-                real3 base = c0 + vrow * e2 - x;
-                realv d, s_, w_;
-                direction_terms(base.x + u * e1.x, base.y + u * e1.y, base.z + u * e1.z, n, v, alpha_v, cos_v_v,
-                                &d, &s_, &w_);
-                gd += d;
-                gs += s_;
-                gw += w_;
-            }
-            realv er = vloadv(q, row) * keep, eg = vloadv(q, row + wpad) * keep, eb = vloadv(q, row + 2 * wpad) * keep;
-            acc[0] += gd * er; acc[1] += gd * eg; acc[2] += gd * eb;
-            acc[3] += gs * er; acc[4] += gs * eg; acc[5] += gs * eb;
-            acc[6] += gw * er; acc[7] += gw * eg; acc[8] += gw * eb;
-        }
-        add_row(tot, comp, acc);
-    }
-}
-
 /* A window around the mirror point (mu, mv) in the screen's parameters, half-widths (du, dv), as
  * block indices [*i0, *i1) x [*j0, *j1) of the level with `bsize` texels a block, clamped to the
  * screen, and grown to hold the finer window [fi0, fi1) x [fj0, fj1) given in half-size blocks. */
@@ -365,7 +351,7 @@ inline int adaptive_sums(const Texel *t, real3 x, __global const real *geom, __g
         if (!(i1 > i0 && j1 > j0))
             continue;
         if (level == 0)
-            window_sums(n, x, v, alpha_v, cos_v_v, geom, emission, hp, wp, ss, wpad, i0, i1, j0 * ss, j1 * ss,
+            screen_sums(n, x, v, alpha_v, cos_v_v, geom, emission, hp, wp, ss, wpad, i0, i1, j0 * ss, j1 * ss,
                         tot, comp);
         else
             block_sums(n, x, v, alpha_v, cos_v_v, geom, levels + level_info[3 * level], level_info[3 * level + 2],
@@ -378,14 +364,14 @@ inline int adaptive_sums(const Texel *t, real3 x, __global const real *geom, __g
     return 1;
 }
 
-/* render_exact's image (parts = 0: out [B, 3, H, W]) or render_exact_parts' (parts = 1:
- * out [B, 9, H, W]) by the adaptive sums. */
+/* render_exact's image (parts = 0) or render_exact_parts' (parts = 1) by the adaptive sums; the
+ * fixed rule's arguments first, then the adaptive form's. */
 __kernel void render_exact_adaptive(__global const real *svbrdf, __global const real *points,
-                                    __global const real *geom, __global const real *emission,
-                                    __global const real *levels, __global const int *level_info,
-                                    int max_level, real texel_edge, real spacing, int batch, int height,
-                                    int width, int hp, int wp, int ss, int wpad, int parts,
-                                    __global real *out)
+                                    __global const real *geom, __global const real *emission, int batch,
+                                    int height, int width, int hp, int wp, int ss, int wpad,
+                                    __global real *out, __global const real *levels,
+                                    __global const int *level_info, int max_level, real texel_edge,
+                                    real spacing, int parts)
 {
     int g = get_global_id(0);
     int hw = height * width;
@@ -397,14 +383,7 @@ __kernel void render_exact_adaptive(__global const real *svbrdf, __global const 
     real scale = 0;
     int lit = adaptive_sums(&t, load3(points + 3 * p), geom, emission, levels, level_info, max_level, texel_edge,
                             spacing, hp, wp, ss, wpad, &diffuse, &spec, &spec_s, &scale);
-    if (parts) {
-        store_rgb(out, 3 * b, p, hw, diffuse * (INV_PI_R * scale));
-        store_rgb(out, 3 * b + 1, p, hw, (spec - spec_s) * scale);
-        store_rgb(out, 3 * b + 2, p, hw, spec_s * scale);
-    } else {
-        real3 c = t.kd * INV_PI_R * diffuse + t.ks * spec + ((real)1 - t.ks) * spec_s;
-        store_rgb(out, b, p, hw, lit ? c * scale : (real3)(0, 0, 0));
-    }
+    store_sums(out, b, p, hw, &t, lit, diffuse, spec, spec_s, scale, parts);
 }
 
 /* The same sum, one sample at a time through brdf_cos, with cos_light and d computed per sample.

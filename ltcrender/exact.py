@@ -160,7 +160,9 @@ def _check_points(points, height: int, width: int, setup: CaptureSetup) -> np.nd
 
 
 def _render_exact(svbrdf, pattern, setup, supersample, precision, kernel_name: str, points=None,
-                  channels: int = 3) -> torch.Tensor:
+                  channels: int = 3, max_level: int | None = None, parts: bool = False) -> torch.Tensor:
+    """One launch of an exact kernel; ``max_level`` (not None) adds the adaptive kernel's arguments:
+    the block levels up to it and ``parts``."""
     precision = _check_precision(precision)
     maps = _check_svbrdf(svbrdf)
     pat = _check_pattern(pattern)
@@ -174,14 +176,21 @@ def _render_exact(svbrdf, pattern, setup, supersample, precision, kernel_name: s
     d_area = float(np.linalg.norm(np.cross(e1, e2))) / (hp * wp * ss * ss)
     geom = np.concatenate([c0, e1, e2, setup.camera_position(), normal, [setup.intensity * d_area]]).astype(dtype)
     emission, wpad = _emission(pat, ss, dtype)
-    maps_d = np.ascontiguousarray(maps, dtype)
-    points_d = np.ascontiguousarray(world, dtype)
+    arrays = [np.ascontiguousarray(maps, dtype), np.ascontiguousarray(world, dtype), geom, emission]
+    tail: tuple = ()
+    if max_level is not None:
+        # the scale is intensity dA, dA a sub-sample's area; blocks sum whole texels, so their
+        # emission is scaled back by SS^2
+        levels, info = _block_levels(pat.astype(np.float64) * (ss * ss), max_level, dtype)
+        texel_edge = max(np.linalg.norm(e1) / wp, np.linalg.norm(e2) / hp)
+        arrays += [levels, info]
+        tail = (np.int32(max_level), dtype.type(texel_edge), dtype.type(AUTO_SPACING_FRACTION), np.int32(parts))
     out = np.empty((batch, channels, height, width), dtype)
     out_buf = runtime.empty_device(out.nbytes)
     with runtime.Submission() as sub:
-        inputs = (sub.share(a) for a in (maps_d, points_d, geom, emission))
-        _launch(kernel_name, precision, batch * height * width, *inputs,
-                *(np.int32(n) for n in (batch, height, width, hp, wp, ss, wpad)), out_buf)
+        shared = [sub.share(a) for a in arrays]
+        _launch(kernel_name, precision, batch * height * width, *shared[:4],
+                *(np.int32(n) for n in (batch, height, width, hp, wp, ss, wpad)), out_buf, *shared[4:], *tail)
         runtime.from_device(out_buf, out)
     return _output(out, svbrdf)
 
@@ -331,40 +340,12 @@ def render_exact_adaptive(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: Ca
     and BENCHMARKS.md (exact-adaptive: 2e-4 on rough materials, within the fixed rule's own
     supersampling error on glossy ones, 13.8x faster over 8 training materials).
     """
-    precision = _check_precision(precision)
-    maps = _check_svbrdf(svbrdf)
-    pat = _check_pattern(pattern)
-    setup = _check_setup(setup)
     if max_level is None:
-        max_level = adaptive_max_level(pat.shape)
+        max_level = adaptive_max_level(_check_pattern(pattern).shape)
     if isinstance(max_level, bool) or not isinstance(max_level, int) or not 0 <= max_level <= 8:
         raise ValueError(f"max_level: expected an integer in [0, 8] or None, got {max_level!r}")
-    world = setup.surface_points(maps.shape[2], maps.shape[3])
-    ss = auto_supersample(maps, pat.shape, setup, world) if supersample is None else _check_supersample(supersample)
-    dtype = runtime.real_dtype(precision)
-    batch, _, height, width = maps.shape
-    _, hp, wp = pat.shape
-    c0, e1, e2, normal = _screen(setup)
-    texel_area = float(np.linalg.norm(np.cross(e1, e2))) / (hp * wp)
-    # the kernel's scale is intensity dA with dA = texel area / SS^2 for its L = 0 texels; blocks sum
-    # whole texels, so their sums are scaled back by SS^2 (folded into the levels' emission)
-    geom = np.concatenate([c0, e1, e2, setup.camera_position(), normal,
-                           [setup.intensity * texel_area / (ss * ss)]]).astype(dtype)
-    emission, wpad = _emission(pat, ss, dtype)
-    levels, info = _block_levels(pat.astype(np.float64) * (ss * ss), max_level, dtype)
-    texel_edge = max(np.linalg.norm(e1) / wp, np.linalg.norm(e2) / hp)
-    channels = EXACT_PARTS if parts else 3
-    out = np.empty((batch, channels, height, width), dtype)
-    out_buf = runtime.empty_device(out.nbytes)
-    maps_d = np.ascontiguousarray(maps, dtype)
-    points_d = np.ascontiguousarray(world, dtype)
-    with runtime.Submission() as sub:
-        inputs = [sub.share(a) for a in (maps_d, points_d, geom, emission, levels, info)]
-        _launch("render_exact_adaptive", precision, batch * height * width, *inputs, np.int32(max_level),
-                dtype.type(texel_edge), dtype.type(AUTO_SPACING_FRACTION),
-                *(np.int32(n) for n in (batch, height, width, hp, wp, ss, wpad, int(parts))), out_buf)
-        runtime.from_device(out_buf, out)
-    return _output(out, svbrdf)
+    return _render_exact(svbrdf, pattern, setup, supersample, precision, "render_exact_adaptive",
+                         channels=EXACT_PARTS if parts else 3, max_level=max_level, parts=parts)
 
 
 def render_exact_scalar(svbrdf: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup | None = None,
