@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from tiny_training import tiny_config
+from tiny_training import record_inputs, tiny_config
 
 from cli import exact_pool as exact_pool_cli
 from ltcrender import render
@@ -79,10 +79,7 @@ def test_training_takes_a_share_of_each_batch_from_the_pool(tmp_path):
                          exact_pool=str(tmp_path / "pool"), families="v2")
     trainer = training.Trainer(config)
     exact_pool.extend_pool(tmp_path / "pool", trainer.current_pattern(), trainer.setup, SEEDS, 16, "v2")
-    inputs = []
-    forward = trainer.net_train
-    trainer.net_train = lambda image, positions=None: (inputs.append(image.detach().clone()),
-                                                       forward(image, positions))[1]
+    inputs = record_inputs(trainer)
     trainer.train_step()
     picked = exact_pool.pool_indices(config.seed, 0, 0, 2, 0.5, 3)
     assert len(picked) == 1
@@ -186,10 +183,7 @@ def test_training_with_exact_mix_takes_mixed_pool_samples(tmp_path):
                          exact_pool=str(tmp_path / "pool"), families="v2")
     trainer = training.Trainer(config)
     exact_pool.extend_pool(tmp_path / "pool", trainer.current_pattern(), trainer.setup, SEEDS, 16, "v2")
-    inputs = []
-    forward = trainer.net_train
-    trainer.net_train = lambda image, positions=None: (inputs.append(image.detach().clone()),
-                                                       forward(image, positions))[1]
+    inputs = record_inputs(trainer)
     trainer.train_step()
     pool = trainer.exact_pool
     picked = exact_pool.pool_indices(config.seed, 0, 0, 2, 1.0, 3)
@@ -270,10 +264,7 @@ def test_training_with_exact_recolour_takes_recoloured_pool_samples(tmp_path):
                          exact_recolour=1.0, exact_pool=str(tmp_path / "pool"), families="v2")
     trainer = training.Trainer(config)
     exact_pool.extend_pool(tmp_path / "pool", trainer.current_pattern(), trainer.setup, SEEDS, 16, "v2")
-    inputs = []
-    forward = trainer.net_train
-    trainer.net_train = lambda image, positions=None: (inputs.append(image.detach().clone()),
-                                                       forward(image, positions))[1]
+    inputs = record_inputs(trainer)
     trainer.train_step()
     pool = trainer.exact_pool
     picked = exact_pool.pool_indices(config.seed, 0, 0, 2, 1.0, 3)

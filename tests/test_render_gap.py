@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from tiny_training import tiny_config
+from tiny_training import record_inputs, tiny_config
 
 from cli import fit_gap as fit_gap_cli
 from ltcrender import render
@@ -85,10 +85,7 @@ def test_training_corrects_its_online_renders_with_the_gap_model(tmp_path):
     with torch.no_grad():
         model.mlp[-1].bias.fill_(0.1)  # every pixel times exp(0.1), whatever the inputs
     render_gap.save_render_gap(model, config.render_gap)
-    inputs = []
-    forward = trainer.net_train
-    trainer.net_train = lambda image, positions=None: (inputs.append(image.detach().clone()),
-                                                       forward(image, positions))[1]
+    inputs = record_inputs(trainer)
     trainer.train_step()
     plain = render(trainer.batches.materials(0), pattern, trainer.setup)
     expected = ((plain + render_gap.GAP_EPS) * torch.exp(torch.tensor(0.1)) - render_gap.GAP_EPS).clamp_min(0)

@@ -15,3 +15,12 @@ def tiny_config(out: Path, steps: int, **kw) -> training.TrainConfig:
               "val_every": 2, "checkpoint_every": 2, "log_every": 1, "image_every": 2, "network": TINY_NET}
     values.update(kw)
     return training.load_config(None, values)
+
+
+def record_inputs(trainer: training.Trainer) -> list:
+    """The list every later training step of ``trainer`` appends its network input to (a copy)."""
+    inputs: list = []
+    forward = trainer.net_train
+    trainer.net_train = lambda image, positions=None: (inputs.append(image.detach().clone()),
+                                                       forward(image, positions))[1]
+    return inputs
