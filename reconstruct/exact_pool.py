@@ -162,19 +162,19 @@ def material_path(directory: Path, seed: int) -> Path:
     return Path(directory) / f"exact_{int(seed):010d}.pt"
 
 
-def render_material(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
-    """The exact render ``[1, 3, S, S]`` of ``maps [1, 10, S, S]``, supersampling clamped at
+def render_material(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup,
+                    parts: bool = False) -> torch.Tensor:
+    """The exact render ``[1, 3, S, S]`` of ``maps [1, 10, S, S]`` (``parts``: taken apart in the
+    albedos, ``[1, 9, S, S]`` as ``render_exact_parts``, the same samples), supersampling clamped at
     :data:`SUPERSAMPLE_MAX`, by the adaptive form (``ltcrender.exact.render_exact_adaptive``: rough
     texels sum the screen in blocks their lobe allows; BENCHMARKS.md exact-adaptive)."""
     ss = min(auto_supersample(maps, pattern.shape, setup), SUPERSAMPLE_MAX)
-    return render_exact_adaptive(maps, pattern.detach().float(), setup, supersample=ss).float()
+    return render_exact_adaptive(maps, pattern.detach().float(), setup, supersample=ss, parts=parts).float()
 
 
 def render_material_parts(maps: torch.Tensor, pattern: torch.Tensor, setup: CaptureSetup) -> torch.Tensor:
-    """:func:`render_material` taken apart in the albedos: ``[1, 9, S, S]`` (``render_exact_parts``),
-    the same samples."""
-    ss = min(auto_supersample(maps, pattern.shape, setup), SUPERSAMPLE_MAX)
-    return render_exact_adaptive(maps, pattern.detach().float(), setup, supersample=ss, parts=True).float()
+    """:func:`render_material` with ``parts=True``."""
+    return render_material(maps, pattern, setup, parts=True)
 
 
 def compose(parts: torch.Tensor, maps: torch.Tensor) -> torch.Tensor:
@@ -220,7 +220,9 @@ def add_parts(directory: str | Path, progress: Callable[[int, int, int, float], 
         raise InputError(f"exact pool {directory}: not found (make it with svbrdf-exact-pool)")
     capture = torch.load(directory / CAPTURE_FILE, weights_only=True)
     setup = CaptureSetup.from_dict(capture["setup"])
-    todo = [f for f in sorted(directory.glob("exact_*.pt")) if "parts" not in torch.load(f, weights_only=True)]
+    # mmap: which files lack parts is read from their keys, not their tensors (each is loaded whole once, below)
+    todo = [f for f in sorted(directory.glob("exact_*.pt"))
+            if "parts" not in torch.load(f, weights_only=True, mmap=True)]
     for k, path in enumerate(todo):
         start = time.perf_counter()
         entry = torch.load(path, weights_only=True)

@@ -308,8 +308,12 @@ class Trainer:
         c, pool = self.config, self.exact_pool
         if not (c.exact_mix or c.exact_recolour):
             return pool.maps[pooled], pool.images[pooled]
-        partners, masks = pool_mixes(c.seed, step, self.rank, pooled, len(pool), c.size, c.exact_mix)
-        maps, images = mixed_samples(pool, pooled, partners, masks)
+        if c.exact_mix:
+            partners, masks = pool_mixes(c.seed, step, self.rank, pooled, len(pool), c.size, c.exact_mix)
+            maps, images = mixed_samples(pool, pooled, partners, masks)
+        else:  # what pool_mixes gives at probability 0, without drawing its masks
+            partners, masks = pooled, torch.zeros(len(pooled), 1, c.size, c.size, dtype=torch.bool)
+            maps, images = pool.maps[pooled], pool.images[pooled]
         if c.exact_recolour:
             parts, has = mixed_parts(pool, pooled, partners, masks)
             new_maps, new_images, picked = recolour(c.seed, step, self.rank, maps, parts, has, c.exact_recolour)
