@@ -117,17 +117,15 @@ class RunLog:
 
     def validation_exact(self, step: int, rmse: Mapping[str, float]) -> None:
         """A row of validation_exact.csv (the validation materials' exact renders as inputs)."""
-        if not self.val_exact_path.exists():
-            write_text(self.val_exact_path, csv_line(VALIDATION_FIELDS))
         self._validation_row(self.val_exact_path, "validation_exact", step, rmse)
 
     def validation_holdout(self, step: int, rmse: Mapping[str, float]) -> None:
         """A row of validation_holdout.csv (a held-apart exact pool's materials, ``val_holdout``)."""
-        if not self.val_holdout_path.exists():
-            write_text(self.val_holdout_path, csv_line(VALIDATION_FIELDS))
         self._validation_row(self.val_holdout_path, "validation_holdout", step, rmse)
 
     def _validation_row(self, path: Path, tag: str, step: int, rmse: Mapping[str, float]) -> None:
+        if not path.exists():  # the optional files start with their first row
+            write_text(path, csv_line(VALIDATION_FIELDS))
         append_line(path, csv_line([step] + [f"{rmse[k]:.5f}" for k in VALIDATION_FIELDS[1:]]))
         if self.writer is not None:
             for k, v in rmse.items():
