@@ -13,10 +13,15 @@ Per family: the held-out seeds under today's generator (v1) split by what their 
 most open), and the same seeds under the widened generator (``families="v2"``: a ``classic`` draw
 is the v1 material of the seed, bitwise, the others are partial metals, coatings, smooth
 materials and mixes), per family; ``--no-v2`` skips the second set, whose non-classic exact renders
-take about 100 s each the first time. Writes the section <!-- model:begin --> ... <!-- model:end -->
-of BENCHMARKS.md.
+take about 100 s each the first time (``--adaptive``: a second each, by the exact renderer's
+adaptive form). The held-out and outside figures carry a bootstrap interval over their materials
+(``metrics.map_rmse_interval``): a few metals read as dielectrics carry much of a set's squared
+error, and the first 24 seeds, the figure issue 15's targets were first stated on, hold more of
+them than the first 96. Writes the section <!-- model:begin --> ... <!-- model:end --> of
+BENCHMARKS.md (``--section``: another).
 
     python benchmarks/bench_model.py [--model PATH] [--count 24] [--cache /tmp/bench_cache] [--no-v2]
+                                     [--adaptive] [--section model]
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ from reconstruct.encoding import MAP_SLICES, encode_svbrdf  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
 from reconstruct.identifiability import relative_image_error  # noqa: E402
 from reconstruct.metal_ambiguity import metal_mask  # noqa: E402
-from reconstruct.metrics import image_rmse, map_rmse  # noqa: E402
+from reconstruct.metrics import image_rmse, map_rmse, map_rmse_interval  # noqa: E402
 
 # Novel point lights for re-rendering (world positions, unit radiant intensity scaled below).
 RELIGHT_POSITIONS = ((0.0, 0.0, 1.0), (-0.6, 0.4, 0.8), (0.5, -0.5, 0.6))
@@ -200,6 +205,10 @@ def main() -> None:
     p.add_argument("--count", type=int, default=24)
     p.add_argument("--cache", default="/tmp/bench_cache")
     p.add_argument("--no-v2", action="store_true", help="skip the held-out seeds under the widened generator")
+    p.add_argument("--adaptive", action="store_true",
+                   help="exact inputs by the exact renderer's adaptive form (within the fixed rule's own sampling "
+                        "error, BENCHMARKS.md exact-adaptive; cached apart): affordable for --count 96")
+    p.add_argument("--section", default="model", help="BENCHMARKS.md section to write")
     args = p.parse_args()
     model = load_model(args.model)
     size = int(model.info.get("size", 128))
@@ -208,10 +217,10 @@ def main() -> None:
     maps = torch.stack([m for m, _ in drawn])
     names, outside = outside_set.outside_materials(size)
     start = time.perf_counter()
-    exact, cached = exact_inputs(model, maps, seeds, Path(args.cache))
+    exact, cached = exact_inputs(model, maps, seeds, Path(args.cache), args.adaptive)
     exact_seconds = time.perf_counter() - start
     start = time.perf_counter()
-    outside_exact, outside_cached = exact_inputs(model, outside, names, Path(args.cache))
+    outside_exact, outside_cached = exact_inputs(model, outside, names, Path(args.cache), args.adaptive)
     outside_seconds = time.perf_counter() - start
     online = render_images(maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
     pred_exact = predict_batched(model, exact)
@@ -244,7 +253,7 @@ def main() -> None:
         drawn_v2 = [procedural.generate_with_info(seed, size, "v2") for seed in seeds]
         maps_v2 = torch.stack([m for m, _ in drawn_v2])
         start = time.perf_counter()
-        exact_v2, cached_v2 = exact_inputs(model, maps_v2, seeds, Path(args.cache))
+        exact_v2, cached_v2 = exact_inputs(model, maps_v2, seeds, Path(args.cache), args.adaptive)
         v2_seconds = time.perf_counter() - start
         pred_v2 = predict_batched(model, exact_v2)
         family_lines += [""] + group_table(
@@ -253,10 +262,14 @@ def main() -> None:
             [material_group(info) for _, info in drawn_v2], pred_v2, baselines.predict_mean_maps(mean, maps_v2),
             maps_v2)
         m = map_rmse(pred_v2, maps_v2)
-        family_lines += ["", f"v2 set as a whole: average map RMSE {m['average']:.4f} (mean maps "
+        low, high = map_rmse_interval(pred_v2, maps_v2)
+        family_lines += ["", f"v2 set as a whole: average map RMSE {m['average']:.4f} (95 % bootstrap interval "
+                         f"{low:.4f} to {high:.4f}; mean maps "
                          f"{map_rmse(baselines.predict_mean_maps(mean, maps_v2), maps_v2)['average']:.4f})."]
-    lines = [f"Command: `python benchmarks/bench_model.py{' --model ' + args.model if args.model else ''} "
-             f"--count {args.count}{' --no-v2' if args.no_v2 else ''}`; model: {model.info}; "
+    options = (f"{' --model ' + args.model if args.model else ''} --count {args.count}"
+               f"{' --no-v2' if args.no_v2 else ''}{' --adaptive' if args.adaptive else ''}"
+               f"{' --section ' + args.section if args.section != 'model' else ''}")
+    lines = [f"Command: `python benchmarks/bench_model.py{options}`; model: {model.info}; "
              f"{len(seeds)} held-out procedural materials "
              f"(seeds {seeds[0]}..{seeds[-1]}) and the {len(names)} materials of the frozen outside set "
              f"(`reconstruct/outside_set.py`) at {size} x {size}; exact inputs took {exact_seconds:.0f} s "
@@ -268,6 +281,11 @@ def main() -> None:
         lines.append(f"| {name} | {m['normal']:.4f} | {m['diffuse']:.4f} | {m['roughness']:.4f} | "
                      f"{m['specular']:.4f} | {m['average']:.4f} | {relit:.4f} | "
                      + ("" if capture != capture else f"{100 * capture:.1f} %") + " |")
+    intervals = [(name, map_rmse_interval(pred, truth)) for name, pred, truth in
+                 (("held-out", pred_exact, maps), ("outside set", pred_outside, outside))]
+    lines += ["", "Average map RMSE from exact inputs, 95 % bootstrap intervals over the materials (a set "
+              "redrawn with replacement 2000 times; `metrics.map_rmse_interval`): "
+              + "; ".join(f"{name} {low:.4f} to {high:.4f}" for name, (low, high) in intervals) + "."]
     lines += [""] + family_lines
     lines += ["", f"Outside set: the model's average map RMSE is {ratio:.2f}x the best constant material's "
               "(issue 15's target: <= 0.8x, then 0.5x). Per material (average map RMSE):", "",
@@ -277,9 +295,10 @@ def main() -> None:
         lines.append(f"| {name} | {map_rmse(pred_outside[k:k + 1], one)['average']:.4f} | "
                      f"{map_rmse(baselines.predict_mean_maps(constant, one), one)['average']:.4f} | "
                      f"{map_rmse(baselines.predict_mean_maps(mean, one), one)['average']:.4f} |")
-    text = "## Trained model on the held-out set and the outside set\n\n" + "\n".join(lines)
+    text = (f"## Trained model on the held-out set ({len(seeds)} materials) and the outside set\n\n"
+            + "\n".join(lines))
     print(text)
-    write_section(ROOT / "BENCHMARKS.md", "model", text)
+    write_section(ROOT / "BENCHMARKS.md", args.section, text)
 
 
 if __name__ == "__main__":

@@ -16,6 +16,22 @@ def map_rmse(pred: torch.Tensor, target: torch.Tensor) -> dict[str, float]:
     return out
 
 
+def map_rmse_interval(pred: torch.Tensor, target: torch.Tensor, draws: int = 2000, level: float = 0.95,
+                      seed: int = 0) -> tuple[float, float]:
+    """A percentile bootstrap interval of :func:`map_rmse`'s ``"average"`` over the materials of a batch
+    ``[B, 10, H, W]``: the set redrawn ``draws`` times with replacement, each draw's figure pooled over
+    its pixels as :func:`map_rmse` pools them. A few materials (a metal read as a dielectric) carry much
+    of a set's squared error, so a set of 24 leaves this figure uncertain by about its tenth."""
+    diff = encode_svbrdf(pred.float()) - encode_svbrdf(target.float())
+    per_material = torch.stack([diff[:, sl].double().pow(2).mean(dim=(1, 2, 3)) for sl in MAP_SLICES.values()],
+                               dim=1)  # [B, maps]: each material's mean squared error per map
+    count = len(per_material)
+    picks = torch.randint(count, (draws, count), generator=torch.Generator().manual_seed(seed))
+    figures = per_material[picks].mean(dim=1).sqrt().mean(dim=1)  # same pixels per material: pooled
+    tail = (1.0 - level) / 2
+    return float(torch.quantile(figures, tail)), float(torch.quantile(figures, 1.0 - tail))
+
+
 def stride_energy(maps: torch.Tensor, stride: int) -> torch.Tensor:
     """Share of each map's non-constant power at the frequencies of a period-``stride`` pattern:
     ``[B, C]``, in [0, 1]. The DFT of each channel ``[H, W]`` (``H`` and ``W`` multiples of

@@ -18,7 +18,7 @@ from reconstruct import evaluation, procedural
 from reconstruct.deschaintre import write_strip
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf, linear_to_srgb
 from reconstruct.material_io import load_material, save_material
-from reconstruct.metrics import map_rmse, ssim
+from reconstruct.metrics import map_rmse, map_rmse_interval, ssim
 from reconstruct.model import ReconstructionModel
 from reconstruct.network import SVBRDFNet
 
@@ -45,6 +45,24 @@ def ssim_by_hand(x: np.ndarray, y: np.ndarray) -> float:
             cov = (w * (a - mx) * (b - my)).sum()
             values.append((2 * mx * my + c1) * (2 * cov + c2) / ((mx * mx + my * my + c1) * (vx + vy + c2)))
     return float(np.mean(values))
+
+
+def test_map_rmse_interval_brackets_the_figure_and_agrees_with_redrawing_by_hand():
+    maps = procedural.generate_batch(procedural.test_seeds(12), 16)
+    pred = maps.clone()
+    pred[:, 3:6] = (pred[:, 3:6] + 0.1 * torch.arange(12.0).view(12, 1, 1, 1)).clamp(0, 1)  # unequal errors
+    low, high = map_rmse_interval(pred, maps, draws=400, seed=3)
+    figure = map_rmse(pred, maps)["average"]
+    assert low < figure < high
+    # One draw by hand: map_rmse of the redrawn batch is the pooled figure the interval draws.
+    picks = torch.randint(12, (400, 12), generator=torch.Generator().manual_seed(3))
+    by_hand = torch.tensor([map_rmse(pred[row], maps[row])["average"] for row in picks], dtype=torch.float64)
+    assert low == pytest.approx(float(torch.quantile(by_hand, 0.025)), rel=1e-5)
+    assert high == pytest.approx(float(torch.quantile(by_hand, 0.975)), rel=1e-5)
+    # Materials with equal errors leave nothing to redraw.
+    same = torch.cat([pred[5:6]] * 6), torch.cat([maps[5:6]] * 6)
+    low, high = map_rmse_interval(*same, draws=100)
+    assert low == pytest.approx(high, rel=1e-6)
 
 
 def test_ssim_of_an_image_with_itself_is_one():
