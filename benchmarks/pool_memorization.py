@@ -56,26 +56,28 @@ def main() -> None:
     args = p.parse_args()
     pool, pattern, setup = load_pool_as_made(ROOT / args.pool)
     index = groups(len(pool), args.split, args.count)
-    sources = {"trained on": pool, "made later": pool}
+    second = "held apart" if args.holdout else "made later"  # the second group's name in the tables
+    index[second] = index.pop("made later")
+    sources = {"trained on": pool, second: pool}
     if args.holdout:
         held, held_pattern, held_setup = load_pool_as_made(ROOT / args.holdout)
         if not (torch.equal(held_pattern, pattern) and held_setup.to_dict() == setup.to_dict()):
             raise SystemExit(f"{args.holdout} was made under another capture than {args.pool}")
-        index["made later"] = list(range(min(args.count, len(held))))
-        sources["made later"] = held
+        index[second] = list(range(min(args.count, len(held))))
+        sources[second] = held
     holdout = f" --holdout {args.holdout}" if args.holdout else ""
     if args.section != "pool-memorization":
         holdout += f" --section {args.section} --title {args.title!r}"
     lines = [f"Command: `python benchmarks/pool_memorization.py --split {args.split} --count {args.count}{holdout} "
              f"--models {' '.join(repr(m) for m in args.models)}`; pool `{args.pool}` ({len(pool)} materials; "
              f"group 'trained on': {len(index['trained on'])} of its first {args.split}, seeds "
-             f"{pool.seeds[index['trained on'][0]]}..{pool.seeds[index['trained on'][-1]]}; 'made later': "
-             f"{len(index['made later'])}{' of ' + args.holdout if args.holdout else ''}, seeds "
-             f"{sources['made later'].seeds[index['made later'][0]]}.."
-             f"{sources['made later'].seeds[index['made later'][-1]]}). Average map RMSE per material on the exact "
-             "renders (no noise), mean +- 1.96 s.e.; the gap is 'made later' - 'trained on' (two "
+             f"{pool.seeds[index['trained on'][0]]}..{pool.seeds[index['trained on'][-1]]}; '{second}': "
+             f"{len(index[second])}{' of ' + args.holdout if args.holdout else ''}, seeds "
+             f"{sources[second].seeds[index[second][0]]}.."
+             f"{sources[second].seeds[index[second][-1]]}). Average map RMSE per material on the exact "
+             f"renders (no noise), mean +- 1.96 s.e.; the gap is '{second}' - 'trained on' (two "
              "independent groups).", "",
-             "| model | trained on | made later | gap |", "|---|---|---|---|"]
+             f"| model | trained on | {second} | gap |", "|---|---|---|---|"]
     per_model = {}
     for entry in args.models:
         label, _, path = entry.partition("=")
@@ -85,7 +87,7 @@ def main() -> None:
             source = sources[name]
             scores[name] = per_material_average(predict_batched(model, source.images[idx]), source.maps[idx])
         per_model[label] = scores
-        a, b = scores["trained on"], scores["made later"]
+        a, b = scores["trained on"], scores[second]
         gap = float(b.mean() - a.mean())
         half = 1.96 * float((a.var() / len(a) + b.var() / len(b)).sqrt())
         cells = [f"{float(s.mean()):.4f} +- "
@@ -95,7 +97,7 @@ def main() -> None:
     labels = list(per_model)
     if len(labels) > 1:
         lines += ["", f"Paired per material against {labels[0]!r} (the same materials; mean +- 1.96 s.e. of the "
-                  "differences):", "", "| model | trained on | made later |", "|---|---|---|"]
+                  "differences):", "", f"| model | trained on | {second} |", "|---|---|---|"]
         for label in labels[1:]:
             cells = []
             for name in index:
