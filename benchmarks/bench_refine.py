@@ -40,6 +40,9 @@ Two more parts, each its own block inside the section (``--part``; ``main`` is t
   refinement's data and prior terms) or of a shared-material prior (k-means regions of the
   network's maps sharing one roughness correction, :func:`region_refine`), the last also on
   ``--count`` held-out materials and the outside set, since it was chosen on the tuning materials;
+  and a prior of the network's full error covariance across the maps' encoded channels
+  (``refine.prior_whitening``, estimated on ``CALIBRATION_COUNT`` other training-range materials)
+  in place of one width per map;
 - ``study``: why the maps do not get better, on *tuning* materials (training-range seeds
   ``TUNING_SEED_START + k``, none of the benchmark's, never the outside set), at 64 x 64
   (``--study-size``) with exact inputs: a linearised analysis at the network's maps (how much of each map's error the
@@ -582,10 +585,14 @@ def adapt_network(model, photo: torch.Tensor, which: str, lr: float, steps: int 
         return maps_now()
 
 
+CALIBRATION_SEED_START = TUNING_SEED_START + 1000  # the covariance prior's materials: apart from the tuning ones
+CALIBRATION_COUNT = 24
 REGION_CLUSTERS = 4  # k-means clusters of the network's maps that share a roughness correction
 REGION_TEMPERATURE = 0.05  # soft membership: softmax(-d^2 / T^2) over the clusters, d in encoded units
 REGION_SIGMA = 0.15  # prior width of a cluster's roughness correction (encoded units, per pixel it covers)
 KMEANS_ITERATIONS = 30
+COVARIANCE_LABEL_EXACT = f"exact: per-pixel, the network's error covariance ({CALIBRATION_COUNT} calibration materials)"
+COVARIANCE_LABEL_LTC = "LTC" + COVARIANCE_LABEL_EXACT[len("exact"):]
 REGION_LABEL = f"roughness shared per region ({REGION_CLUSTERS} k-means clusters of the network's maps)"
 
 
@@ -674,7 +681,7 @@ def limits_part(args, model, header: list[str]) -> str:
 
     from reconstruct.identifiability import NOISE_RELATIVE, noise_sigma
     from reconstruct.inference import predict_maps
-    from reconstruct.refine import GAIN_SIGMA, IMAGE_SIGMA, _best_gains
+    from reconstruct.refine import GAIN_SIGMA, IMAGE_SIGMA, _best_gains, prior_whitening
 
     torch.set_num_threads(1)  # the refinement's own setting (refine._one_torch_thread)
     size = int(model.info.get("size", 128))
@@ -707,14 +714,27 @@ def limits_part(args, model, header: list[str]) -> str:
                      + " | ".join(f"{rmse[m]:.4f}" for m in MAPS) + f" | {error:.4f} | {seconds:.0f} |")
         print(f"limits: {kind}, {label} done", file=sys.stderr, flush=True)
 
+    # the network's error covariance, from materials apart from the tuning ones, for each kind of photo
+    calibration_seeds = [CALIBRATION_SEED_START + k for k in range(CALIBRATION_COUNT)]
+    calibration = torch.stack([procedural.generate(s, size) for s in calibration_seeds])
+    calibration_photos = {"exact": bench_model.exact_renders(calibration, calibration_seeds, model.pattern,
+                                                             model.setup, model.pattern_kind, args.cache,
+                                                             adaptive=True)[0]}
+    with torch.no_grad():
+        calibration_photos["LTC"] = render(calibration, model.pattern, model.setup)
     for kind, photo in (("exact", exact), ("LTC", ltc)):
         with torch.no_grad():
             net = torch.cat([predict_maps(model, photo[k:k + 1]) for k in range(len(seeds))])
+            calibration_net = torch.cat([predict_maps(model, calibration_photos[kind][k:k + 1])
+                                         for k in range(len(calibration_seeds))])
+        whitening = prior_whitening(calibration_net, calibration)
         net_rmse = map_rmse(net, truth)
         row(kind, "network", net, photo, net_rmse, 0.0, torch.ones(len(seeds), 3))
         for label, options in (("per-pixel refinement (svbrdf-run --refine)", RefineOptions(time_limit=None)),
                                ("per-pixel, widths (0.045, 0.03, 0.08, 0.03)",
-                                RefineOptions(time_limit=None, prior_sigma=(0.045, 0.03, 0.08, 0.03)))):
+                                RefineOptions(time_limit=None, prior_sigma=(0.045, 0.03, 0.08, 0.03))),
+                               (f"per-pixel, the network's error covariance ({CALIBRATION_COUNT} calibration "
+                                "materials)", RefineOptions(time_limit=None, prior_whitening=whitening))):
             start = time.perf_counter()
             result = refine(net, photo, model.pattern, model.setup, options)
             row(kind, label, result.svbrdf, photo, net_rmse, time.perf_counter() - start, result.gains)
@@ -767,7 +787,11 @@ def limits_part(args, model, header: list[str]) -> str:
               f"{summary['exact: Wiener, actual residual']:.3f}x) against "
               f"{summary['LTC: Wiener, linearised image']:.3f}x "
               "from the linearised image: the online renderer's error is not what stops the maps; the renderer's "
-              "response to an error of the network's size is. Adapting the network itself to the photo, so that every "
+              "response to an error of the network's size is. A prior of the network's full error covariance "
+              f"(estimated on {CALIBRATION_COUNT} other materials; it ties, e.g., a diffuse too bright to a specular "
+              "too dark) instead of one width per map gives "
+              f"{summary[COVARIANCE_LABEL_EXACT]:.3f}x (LTC photos {summary[COVARIANCE_LABEL_LTC]:.3f}x). Adapting "
+              "the network itself to the photo, so that every "
               f"correction is one the network can express, is worse still: {min(adapted.values()):.3f}x at best "
               f"({best.split(': ', 1)[1]}) to {max(adapted.values()):.3f}x. Pooling a region's evidence on its "
               f"roughness gives {summary['exact: ' + REGION_LABEL]:.3f}x on the tuning materials and "

@@ -98,6 +98,8 @@ CHARBONNIER_EPS = 1e-3
 # where the default 1e-8 moves every parameter by the full rate whatever its gradient's size
 # (from the truth, 200 steps drifted to 0.007 map RMSE with it).
 ADAM_EPS = 1e-2
+WHITENING_LOADING = 0.01  # prior_whitening's ridge, relative to the error's mean variance
+ENCODED_CHANNELS = {"normal": 3, "diffuse": 3, "roughness": 1, "specular": 3}
 ProgressFunction = Callable[[int, int, float], None]  # (step done, steps, current re-render error)
 
 
@@ -116,6 +118,12 @@ class RefineOptions:
     levels: int = LEVELS
     free: tuple[str, ...] = MAPS  # the maps refined; the others stay the network's
     render_options: LTCOptions = field(default_factory=LTCOptions)
+    # None: the prior is per map, (e - e_net) / prior_sigma. Else a C x C matrix W over the free
+    # maps' encoded channels (MAPS order: normal 3, diffuse 3, roughness 1, specular 3), the prior
+    # W (e - e_net) per pixel: W = L^-1 for the network's error covariance L L^T
+    # (:func:`prior_whitening`), so that a correction along the errors the network makes together
+    # (a metal's light put in its diffuse) costs what their spread says.
+    prior_whitening: tuple[tuple[float, ...], ...] | None = None
 
     def __post_init__(self) -> None:
         if self.steps < 0:
@@ -132,6 +140,12 @@ class RefineOptions:
         object.__setattr__(self, "free", tuple(m for m in MAPS if m in self.free))
         if self.smoothness < 0 or self.levels < 1:
             raise ValueError("smoothness: must be >= 0; levels: must be >= 1")
+        if self.prior_whitening is not None:
+            channels = sum(ENCODED_CHANNELS[m] for m in self.free)
+            w = torch.tensor(self.prior_whitening, dtype=torch.float64)
+            if w.shape != (channels, channels) or not bool(torch.isfinite(w).all()):
+                raise ValueError(f"prior_whitening: expected a finite {channels} x {channels} matrix over the free "
+                                 f"maps' encoded channels, got shape {tuple(w.shape)}")
 
 
 @dataclass
@@ -145,6 +159,23 @@ class RefineResult:
     stopped: str  # "steps" or "time"
     losses: list[float] = field(default_factory=list)
     tiles: int = 1  # refined tile by tile (refine_tiled): how many tiles
+
+
+def prior_whitening(pred: torch.Tensor, truth: torch.Tensor, free: tuple[str, ...] = MAPS,
+                    loading: float = WHITENING_LOADING) -> tuple[tuple[float, ...], ...]:
+    """:attr:`RefineOptions.prior_whitening` from the network's maps ``pred [B, 10, H, W]`` of
+    materials whose truth ``truth`` is known (materials apart from any the refinement is judged
+    on): the inverse Cholesky factor of the second moment of the encoded error ``e_true - e_net``
+    over all pixels, with ``loading`` times its mean diagonal added to the diagonal (the encoded
+    normal's three channels are tied by its unit length: without it the matrix is near singular)."""
+    ep, et = encoded_parts(pred.double()), encoded_parts(truth.double())
+    e = torch.cat([et[m] - ep[m] for m in free], 1).transpose(0, 1).reshape(sum(ENCODED_CHANNELS[m] for m in free), -1)
+    second = e @ e.T / e.shape[1]
+    if not second.diagonal().mean() > 0:
+        raise ValueError("prior_whitening: the maps equal their truth; there is no error to take the spread of")
+    second += loading * second.diagonal().mean() * torch.eye(len(second), dtype=second.dtype)
+    w = torch.linalg.inv(torch.linalg.cholesky(second))
+    return tuple(tuple(float(v) for v in row) for row in w)
 
 
 def clip_mask(crop: torch.Tensor, level: float = CLIP_LEVEL) -> torch.Tensor:
@@ -315,6 +346,7 @@ def _refine(svbrdf: torch.Tensor, photo: torch.Tensor, pattern: torch.Tensor, se
             offsets.append(render(compose(nets[-1], level), pattern, setup, options=opts) - averaged)
     free = options.free
     widths = dict(zip(MAPS, options.prior_sigma, strict=True))
+    whitening = None if options.prior_whitening is None else torch.tensor(options.prior_whitening)
     bases = [MapParameters(n, free).pixel.detach() for n in nets]  # the network's parameters per level
     # steps per level: a quarter of the budget to each coarser level, the rest to the finest
     per_level = [options.steps // (4 if k else 1) for k in range(n_levels)]
@@ -343,7 +375,10 @@ def _refine(svbrdf: torch.Tensor, photo: torch.Tensor, pattern: torch.Tensor, se
         image = _apply_gains(image, gains)
         data = (((image - photos[level]) / sigma) ** 2 * masks[level]).sum(1)
         enc = encoded_parts(maps)
-        delta = torch.cat([(enc[m] - prior[m]) / widths[m] for m in free], 1)
+        if whitening is None:
+            delta = torch.cat([(enc[m] - prior[m]) / widths[m] for m in free], 1)
+        else:
+            delta = torch.einsum("dc,bchw->bdhw", whitening, torch.cat([enc[m] - prior[m] for m in free], 1))
         return image, data + (delta ** 2).sum(1), options.smoothness * _charbonnier_tv(delta)
 
     for level in range(n_levels - 1, -1, -1):
@@ -538,4 +573,4 @@ def _refine_tiled(svbrdf: torch.Tensor, photo: torch.Tensor, pattern: torch.Tens
 
 
 __all__ = ["RefineOptions", "RefineResult", "refine", "refine_tiled", "window_setup", "rerender_error", "clip_mask",
-           "REFINE_STEPS", "TIME_LIMIT_S", "WHOLE_MAX_PIXELS"]
+           "prior_whitening", "REFINE_STEPS", "TIME_LIMIT_S", "WHOLE_MAX_PIXELS"]

@@ -7,9 +7,10 @@ import pytest
 import torch
 
 from ltcrender import CaptureSetup, render
+from reconstruct.identifiability import encoded_parts
 from reconstruct.metrics import map_rmse
 from reconstruct.procedural import generate_batch
-from reconstruct.refine import RefineOptions, clip_mask, refine, rerender_error
+from reconstruct.refine import RefineOptions, clip_mask, prior_whitening, refine, rerender_error
 
 SETUP = CaptureSetup()
 
@@ -219,3 +220,39 @@ def test_only_the_free_maps_move():
     assert not torch.equal(result.svbrdf[:, 3:7], start[:, 3:7])
     with pytest.raises(ValueError, match="free"):
         RefineOptions(free=("albedo",))
+
+
+def test_prior_whitening_whitens_the_error_it_was_taken_from():
+    gt = truth()
+    start = perturbed(gt)
+    start[:, 7:10] = (start[:, 7:10] * torch.linspace(0.6, 1.2, 32)).clamp(0.0, 1.0)  # every map off
+    w = torch.tensor(prior_whitening(start, gt, loading=0.0), dtype=torch.float64)
+    ep, et = encoded_parts(start.double()), encoded_parts(gt.double())
+    e = torch.cat([et[m] - ep[m] for m in ("normal", "diffuse", "roughness", "specular")], 1)
+    e = e.transpose(0, 1).reshape(10, -1)
+    white = w @ e
+    assert torch.allclose(white @ white.T / e.shape[1], torch.eye(10, dtype=torch.float64), atol=1e-6)
+    assert torch.allclose(w, torch.tril(w))  # the inverse of a Cholesky factor
+    with pytest.raises(ValueError, match="no error"):
+        prior_whitening(gt, gt)
+
+
+def test_a_diagonal_whitening_is_the_per_map_widths():
+    gt = truth()
+    start = perturbed(gt)
+    photo = render(gt, pattern(), SETUP)
+    widths = (0.05, 0.04, 0.1, 0.03)
+    per_channel = [widths[0]] * 3 + [widths[1]] * 3 + [widths[2]] + [widths[3]] * 3
+    diagonal = tuple(tuple((1 / per_channel[i] if i == j else 0.0) for j in range(10)) for i in range(10))
+    by_widths = refine(start, photo, pattern(), SETUP, RefineOptions(steps=20, time_limit=None, prior_sigma=widths))
+    by_matrix = refine(start, photo, pattern(), SETUP, RefineOptions(steps=20, time_limit=None,
+                                                                     prior_sigma=widths, prior_whitening=diagonal))
+    # the same objective (Adam's float32 steps apart by rounding: the losses agree to 1e-4)
+    assert by_widths.losses == pytest.approx(by_matrix.losses, rel=1e-4)
+    assert float((by_widths.svbrdf - by_matrix.svbrdf).abs().max()) < 2e-3
+    # a tighter whitening keeps the maps nearer the start
+    tight = refine(start, photo, pattern(), SETUP, RefineOptions(
+        steps=20, time_limit=None, prior_whitening=tuple(tuple(30 * v for v in row) for row in diagonal)))
+    assert (tight.svbrdf - start).abs().mean() < (by_matrix.svbrdf - start).abs().mean()
+    with pytest.raises(ValueError, match="prior_whitening"):
+        RefineOptions(prior_whitening=((1.0, 0.0), (0.0, 1.0)))
