@@ -71,7 +71,7 @@ from ltcrender import render
 from ltcrender.geometry import CaptureSetup
 from ltcrender.ltc import LTCOptions
 
-from .encoding import NORMAL
+from .encoding import MAP_SLICES, NORMAL
 from .identifiability import MAPS, NOISE_RELATIVE, MapParameters, encoded_parts, noise_sigma
 from .inference import Tile, TileBlend, tile_layout
 
@@ -99,7 +99,6 @@ CHARBONNIER_EPS = 1e-3
 # (from the truth, 200 steps drifted to 0.007 map RMSE with it).
 ADAM_EPS = 1e-2
 WHITENING_LOADING = 0.01  # prior_whitening's ridge, relative to the error's mean variance
-ENCODED_CHANNELS = {"normal": 3, "diffuse": 3, "roughness": 1, "specular": 3}
 ProgressFunction = Callable[[int, int, float], None]  # (step done, steps, current re-render error)
 
 
@@ -141,7 +140,7 @@ class RefineOptions:
         if self.smoothness < 0 or self.levels < 1:
             raise ValueError("smoothness: must be >= 0; levels: must be >= 1")
         if self.prior_whitening is not None:
-            channels = sum(ENCODED_CHANNELS[m] for m in self.free)
+            channels = _encoded_channels(self.free)
             w = torch.tensor(self.prior_whitening, dtype=torch.float64)
             if w.shape != (channels, channels) or not bool(torch.isfinite(w).all()):
                 raise ValueError(f"prior_whitening: expected a finite {channels} x {channels} matrix over the free "
@@ -161,6 +160,11 @@ class RefineResult:
     tiles: int = 1  # refined tile by tile (refine_tiled): how many tiles
 
 
+def _encoded_channels(maps: tuple[str, ...]) -> int:
+    """How many encoded channels ``maps`` have together (an encoded map has its map's channels)."""
+    return sum(MAP_SLICES[m].stop - MAP_SLICES[m].start for m in maps)
+
+
 def prior_whitening(pred: torch.Tensor, truth: torch.Tensor, free: tuple[str, ...] = MAPS,
                     loading: float = WHITENING_LOADING) -> tuple[tuple[float, ...], ...]:
     """:attr:`RefineOptions.prior_whitening` from the network's maps ``pred [B, 10, H, W]`` of
@@ -169,7 +173,7 @@ def prior_whitening(pred: torch.Tensor, truth: torch.Tensor, free: tuple[str, ..
     over all pixels, with ``loading`` times its mean diagonal added to the diagonal (the encoded
     normal's three channels are tied by its unit length: without it the matrix is near singular)."""
     ep, et = encoded_parts(pred.double()), encoded_parts(truth.double())
-    e = torch.cat([et[m] - ep[m] for m in free], 1).transpose(0, 1).reshape(sum(ENCODED_CHANNELS[m] for m in free), -1)
+    e = torch.cat([et[m] - ep[m] for m in free], 1).transpose(0, 1).reshape(_encoded_channels(free), -1)
     second = e @ e.T / e.shape[1]
     if not second.diagonal().mean() > 0:
         raise ValueError("prior_whitening: the maps equal their truth; there is no error to take the spread of")
