@@ -53,7 +53,7 @@ def test_the_shipped_v2_config_loads_and_its_checkpoint_resumes(tmp_path):
     former key, included), equal the config.toml the run wrote, and its checkpoint must load into a
     trainer of it (read only; the trainer's own folder is tmp_path)."""
     config = training.load_config(ROOT / "configs" / "shipped_v2.toml")
-    assert (config.out, config.workers, config.families, config.threads) == ("runs/shipped_v2", 1, "v2", 1)
+    assert (config.out, config.workers, config.families, config.threads) == ("runs/shipped_v2", 1, "v2", 2)
     written = ROOT / "runs" / "shipped_v2" / "config.toml"
     if written.exists():
         assert training.load_config(written) == config
