@@ -591,8 +591,7 @@ REGION_CLUSTERS = 4  # k-means clusters of the network's maps that share a rough
 REGION_TEMPERATURE = 0.05  # soft membership: softmax(-d^2 / T^2) over the clusters, d in encoded units
 REGION_SIGMA = 0.15  # prior width of a cluster's roughness correction (encoded units, per pixel it covers)
 KMEANS_ITERATIONS = 30
-COVARIANCE_LABEL_EXACT = f"exact: per-pixel, the network's error covariance ({CALIBRATION_COUNT} calibration materials)"
-COVARIANCE_LABEL_LTC = "LTC" + COVARIANCE_LABEL_EXACT[len("exact"):]
+COVARIANCE_LABEL = f"per-pixel, the network's error covariance ({CALIBRATION_COUNT} calibration materials)"
 REGION_LABEL = f"roughness shared per region ({REGION_CLUSTERS} k-means clusters of the network's maps)"
 
 
@@ -733,8 +732,7 @@ def limits_part(args, model, header: list[str]) -> str:
         for label, options in (("per-pixel refinement (svbrdf-run --refine)", RefineOptions(time_limit=None)),
                                ("per-pixel, widths (0.045, 0.03, 0.08, 0.03)",
                                 RefineOptions(time_limit=None, prior_sigma=(0.045, 0.03, 0.08, 0.03))),
-                               (f"per-pixel, the network's error covariance ({CALIBRATION_COUNT} calibration "
-                                "materials)", RefineOptions(time_limit=None, prior_whitening=whitening))):
+                               (COVARIANCE_LABEL, RefineOptions(time_limit=None, prior_whitening=whitening))):
             start = time.perf_counter()
             result = refine(net, photo, model.pattern, model.setup, options)
             row(kind, label, result.svbrdf, photo, net_rmse, time.perf_counter() - start, result.gains)
@@ -790,8 +788,8 @@ def limits_part(args, model, header: list[str]) -> str:
               "response to an error of the network's size is. A prior of the network's full error covariance "
               f"(estimated on {CALIBRATION_COUNT} other materials; it ties, e.g., a diffuse too bright to a specular "
               "too dark) instead of one width per map gives "
-              f"{summary[COVARIANCE_LABEL_EXACT]:.3f}x (LTC photos {summary[COVARIANCE_LABEL_LTC]:.3f}x). Adapting "
-              "the network itself to the photo, so that every "
+              f"{summary['exact: ' + COVARIANCE_LABEL]:.3f}x (LTC photos "
+              f"{summary['LTC: ' + COVARIANCE_LABEL]:.3f}x). Adapting the network itself to the photo, so that every "
               f"correction is one the network can express, is worse still: {min(adapted.values()):.3f}x at best "
               f"({best.split(': ', 1)[1]}) to {max(adapted.values()):.3f}x. Pooling a region's evidence on its "
               f"roughness gives {summary['exact: ' + REGION_LABEL]:.3f}x on the tuning materials and "
