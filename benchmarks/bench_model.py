@@ -45,7 +45,7 @@ from reconstruct.encoding import MAP_SLICES, encode_svbrdf  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
 from reconstruct.identifiability import relative_image_error  # noqa: E402
 from reconstruct.metal_ambiguity import metal_mask  # noqa: E402
-from reconstruct.metrics import image_rmse, map_rmse, map_rmse_interval  # noqa: E402
+from reconstruct.metrics import image_rmse, map_rmse, map_rmse_interval, normal_tilt_rmse  # noqa: E402
 
 # Novel point lights for re-rendering (world positions, unit radiant intensity scaled below).
 RELIGHT_POSITIONS = ((0.0, 0.0, 1.0), (-0.6, 0.4, 0.8), (0.5, -0.5, 0.6))
@@ -286,6 +286,14 @@ def main() -> None:
     lines += ["", "Average map RMSE from exact inputs, 95 % bootstrap intervals over the materials (a set "
               "redrawn with replacement 2000 times; `metrics.map_rmse_interval`): "
               + "; ".join(f"{name} {low:.4f} to {high:.4f}" for name, (low, high) in intervals) + "."]
+    tilts = [(name, normal_tilt_rmse(pred, truth)) for name, pred, truth in
+             (("held-out", pred_exact, maps), ("outside set", pred_outside, outside))]
+    lines += ["", "The normal's tilt per axis from exact inputs (`metrics.normal_tilt_rmse`: RMSE of the unit "
+              "normal's x and y components, the flat normal's, and the share of the component the model "
+              "explains): " + "; ".join(
+                  f"{name} " + ", ".join(f"{axis} {t['rmse']:.4f} (flat {t['flat']:.4f}, "
+                                         f"{100 * t['explained']:.0f} % explained)" for axis, t in tilt.items())
+                  for name, tilt in tilts) + "."]
     lines += [""] + family_lines
     lines += ["", f"Outside set: the model's average map RMSE is {ratio:.2f}x the best constant material's "
               "(issue 15's target: <= 0.8x, then 0.5x). Per material (average map RMSE):", "",

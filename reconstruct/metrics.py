@@ -32,6 +32,21 @@ def map_rmse_interval(pred: torch.Tensor, target: torch.Tensor, draws: int = 200
     return float(torch.quantile(figures, tail)), float(torch.quantile(figures, 1.0 - tail))
 
 
+def normal_tilt_rmse(pred: torch.Tensor, target: torch.Tensor) -> dict[str, dict[str, float]]:
+    """Per tilt axis (``"x"``, ``"y"``: the unit normal's x and y components, ``[B, 10, H, W]``
+    maps), the prediction's RMSE, the flat normal's (the RMS of the true component) and the share of
+    the component's mean square the prediction explains, ``1 - (rmse / flat)^2``. The screen lights
+    the sample from one side, so the image can tell one axis better than the other (a pattern that
+    varies along x only says little about a y-tilt)."""
+    out = {}
+    for axis, channel in (("x", 0), ("y", 1)):
+        err = (pred[:, channel].double() - target[:, channel].double()).pow(2).mean()
+        flat = target[:, channel].double().pow(2).mean()
+        out[axis] = {"rmse": float(err.sqrt()), "flat": float(flat.sqrt()),
+                     "explained": float(1.0 - err / flat) if flat > 0 else float("nan")}
+    return out
+
+
 def stride_energy(maps: torch.Tensor, stride: int) -> torch.Tensor:
     """Share of each map's non-constant power at the frequencies of a period-``stride`` pattern:
     ``[B, C]``, in [0, 1]. The DFT of each channel ``[H, W]`` (``H`` and ``W`` multiples of

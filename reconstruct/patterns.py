@@ -75,6 +75,19 @@ def ramp_pattern(size: int) -> torch.Tensor:
     return torch.stack([red, green, torch.full((size, size), 0.5)]).contiguous()
 
 
+def with_y_ramp(pattern: torch.Tensor, channel: int = 0) -> torch.Tensor:
+    """``pattern [3, S, S]`` with one channel replaced by :func:`ramp_pattern`'s y ramp (0.05 at the
+    screen's ``-y`` edge, the last row, to 1 at its ``+y`` edge, row 0; the same in every column),
+    the other channels bitwise as they were. The shipped pattern varies along x only (red constant,
+    green and blue split across x), so a normal's y-tilt barely changes the image; a y ramp in one
+    channel makes it move a glossy pixel's colour (``benchmarks/tilt_bounds.py``)."""
+    size = pattern.shape[-2]
+    t = (torch.arange(size, dtype=torch.float32) + 0.5) / size
+    out = pattern.detach().clone()
+    out[channel] = (0.05 + 0.95 * t).flip(0)[:, None].expand(size, pattern.shape[-1]).to(out.dtype)
+    return out
+
+
 PATTERN_STARTS = ("grey", "ramp")  # a learned pattern's first value: uniform 0.5, or ramp_pattern
 
 

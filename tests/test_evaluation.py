@@ -18,7 +18,7 @@ from reconstruct import evaluation, procedural
 from reconstruct.deschaintre import write_strip
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf, linear_to_srgb
 from reconstruct.material_io import load_material, save_material
-from reconstruct.metrics import map_rmse, map_rmse_interval, ssim
+from reconstruct.metrics import map_rmse, map_rmse_interval, normal_tilt_rmse, ssim
 from reconstruct.model import ReconstructionModel
 from reconstruct.network import SVBRDFNet
 
@@ -63,6 +63,24 @@ def test_map_rmse_interval_brackets_the_figure_and_agrees_with_redrawing_by_hand
     same = torch.cat([pred[5:6]] * 6), torch.cat([maps[5:6]] * 6)
     low, high = map_rmse_interval(*same, draws=100)
     assert low == pytest.approx(high, rel=1e-6)
+
+
+def test_normal_tilt_rmse_splits_the_axes_and_reads_flat_as_nothing_explained():
+    maps = procedural.generate_batch(procedural.test_seeds(4), 16)
+    truth = normal_tilt_rmse(maps, maps)
+    assert truth["x"]["rmse"] == 0.0 and truth["y"]["explained"] == 1.0
+    flat = maps.clone()
+    flat[:, 0:3] = torch.tensor([0.0, 0.0, 1.0]).view(1, 3, 1, 1)
+    f = normal_tilt_rmse(flat, maps)
+    for axis, channel in (("x", 0), ("y", 1)):
+        assert f[axis]["explained"] == pytest.approx(0.0, abs=1e-12)
+        assert f[axis]["flat"] == pytest.approx(float(maps[:, channel].double().pow(2).mean().sqrt()), rel=1e-12)
+    # the x-tilt right and the y-tilt flat: all of x explained, none of y
+    half = maps.clone()
+    half[:, 1] = 0.0
+    h = normal_tilt_rmse(half, maps)
+    assert h["x"]["explained"] == 1.0 and h["y"]["explained"] == pytest.approx(0.0, abs=1e-12)
+    assert h["y"]["rmse"] == pytest.approx(f["y"]["flat"], rel=1e-12)
 
 
 def test_ssim_of_an_image_with_itself_is_one():

@@ -30,6 +30,40 @@ def test_hand_picked_pattern_has_low_and_high_frequencies_per_channel():
     assert not torch.allclose(p[0], p[1])
 
 
+def test_with_y_ramp_replaces_one_channel_by_a_ramp_along_y():
+    base = torch.rand(3, 32, 48, generator=torch.Generator().manual_seed(0))
+    out = patterns.with_y_ramp(base, channel=0)
+    assert torch.equal(out[1:], base[1:]) and not torch.equal(out[0], base[0])
+    assert torch.equal(out[0], out[0, :, :1].expand(32, 48))  # the same in every column
+    assert (out[0, :-1, 0] > out[0, 1:, 0]).all()  # falls from row 0 (the screen's +y edge)
+    assert float(out[0, 0, 0]) == pytest.approx(0.05 + 0.95 * 63 / 64) and float(out[0, -1, 0]) == pytest.approx(
+        0.05 + 0.95 / 64)
+
+
+def test_a_y_ramp_makes_a_glossy_pixels_red_tell_its_y_tilt():
+    """A flat glossy dielectric with the normal tilted towards +y or -y: under a screen whose red is
+    constant the two renders' red hardly differs; once red rises along y, the +y tilt (its mirror
+    reflection lands nearer the screen's +y edge) is the redder, by a clear margin."""
+    setup = ltcrender.CaptureSetup()
+    size = 16
+    maps = torch.zeros(2, 10, size, size)
+    tilt = 0.08
+    for k, sign in enumerate((1.0, -1.0)):
+        maps[k, 0:3] = torch.tensor([0.0, sign * tilt, (1 - tilt * tilt) ** 0.5]).view(3, 1, 1)
+    maps[:, 3:6] = 0.1
+    maps[:, 6] = 0.15
+    maps[:, 7:10] = 0.04
+    flat_red = torch.ones(3, 64, 64)
+    flat_red[1, :, :40], flat_red[2, :, 40:] = 0.0, 0.0  # the shipped pattern's kind: an x split, red at 1
+    centre = slice(size // 2 - 2, size // 2 + 2)
+    red = {}
+    for name, pattern in (("constant", flat_red), ("y ramp", patterns.with_y_ramp(flat_red))):
+        image = ltcrender.render(maps, pattern, setup)[:, 0, centre, centre].mean(dim=(1, 2))
+        red[name] = float((image[0] - image[1]) / image.mean())
+    assert abs(red["constant"]) < 0.02
+    assert red["y ramp"] > 0.1
+
+
 def test_render_under_dispatches_point_light_and_screens():
     maps = procedural.generate_batch([procedural.train_seed(3)], 16)
     setup = ltcrender.CaptureSetup()
