@@ -37,7 +37,7 @@ from bench_model import exact_inputs, per_material_average, relight_rmse  # noqa
 
 from reconstruct import load_model, outside_set, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
-from reconstruct.metrics import paired_difference  # noqa: E402
+from reconstruct.metrics import map_rmse, normal_tilt_rmse, paired_difference  # noqa: E402
 
 HELD_OUT = ("held-out v1", "held-out v2 (non-classic)")  # the sets pooled for the held-out decision
 OUTSIDE = "outside set"
@@ -68,6 +68,18 @@ def paired_rows(scores: dict[str, dict[str, torch.Tensor]]) -> list[str]:
         better = int((s["candidate"] < s["shipped"]).sum())
         rows.append(f"| {key} | {n} | {float(s['shipped'].mean()):.4f} | {float(s['candidate'].mean()):.4f} | "
                     f"{mean:+.4f} +- {half:.4f} | {better} of {n} |")
+    return rows
+
+
+def map_rows(key: str, preds: dict[str, torch.Tensor], maps: torch.Tensor) -> list[str]:
+    """Table rows for one set: per model its per-map RMSE pooled over the set (``map_rmse``) and the
+    share of the normal's x- and y-tilt it explains (``normal_tilt_rmse``)."""
+    rows = []
+    for label, pred in preds.items():
+        m, tilt = map_rmse(pred, maps), normal_tilt_rmse(pred, maps)
+        rows.append(f"| {key} | {label} | {m['normal']:.4f} | {m['diffuse']:.4f} | {m['roughness']:.4f} | "
+                    f"{m['specular']:.4f} | {m['average']:.4f} | {100 * tilt['x']['explained']:.0f} % | "
+                    f"{100 * tilt['y']['explained']:.0f} % |")
     return rows
 
 
@@ -109,13 +121,15 @@ def main() -> None:
     sets = material_sets(args.count, args.v2_count, size)
     scores: dict[str, dict[str, torch.Tensor]] = {}
     relit: dict[str, dict[str, torch.Tensor]] = {}
+    pooled: list[str] = []
     for key, (names, maps) in sets.items():
-        scores[key], relit[key] = {}, {}
+        scores[key], relit[key], preds = {}, {}, {}
         for label, model in (("shipped", shipped), ("candidate", candidate)):
             images, _ = exact_inputs(model, maps, names, Path(args.cache), args.adaptive)
-            pred = predict_batched(model, images)
+            preds[label] = pred = predict_batched(model, images)
             scores[key][label] = per_material_average(pred, maps)
             relit[key][label] = per_material_relight(pred, maps, model.setup)
+        pooled += map_rows(key, preds, maps)
     differences = {k: s["candidate"] - s["shipped"] for k, s in scores.items()}
     ships, why = ship_decision(differences)
     lines = [f"Command: `python benchmarks/ship_test.py --candidate {args.candidate}"
@@ -131,7 +145,11 @@ def main() -> None:
               "Not part of the decision: the re-render RMSE under bench_model's three novel point lights, per "
               "material, paired the same way:", "",
               "| set | materials | shipped | candidate | paired difference | candidate lower on |",
-              "|---|---|---|---|---|---|", *paired_rows(relit)]
+              "|---|---|---|---|---|---|", *paired_rows(relit), "",
+              "Not part of the decision: each map's RMSE pooled over the set (as bench_model reports it) and "
+              "the share of the normal's x- and y-tilt each model explains (`metrics.normal_tilt_rmse`):", "",
+              "| set | model | normal | diffuse | roughness | specular | average | x-tilt explained "
+              "| y-tilt explained |", "|---|---|---|---|---|---|---|---|---|", *pooled]
     text = f"## Ship test: {args.title}, paired per material\n\n" + "\n".join(lines)
     print(text)
     write_section(ROOT / "BENCHMARKS.md", args.section, text)

@@ -9,7 +9,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from ship_test import HELD_OUT, OUTSIDE, paired_rows, per_material_relight, ship_decision  # noqa: E402
+from ship_test import HELD_OUT, OUTSIDE, map_rows, paired_rows, per_material_relight, ship_decision  # noqa: E402
 
 from reconstruct.metrics import paired_difference  # noqa: E402
 
@@ -88,6 +88,19 @@ def test_paired_rows_count_where_the_candidate_is_lower():
                     "candidate": torch.tensor([0.1, 0.2, 0.25], dtype=torch.float64)}}
     (row,) = paired_rows(scores)
     assert row.startswith("| a | 3 | 0.2000 | 0.1833 | -0.0167 +- ") and row.endswith("| 2 of 3 |")
+
+
+def test_map_rows_give_the_truth_no_error_and_a_flat_normal_no_tilt_explained():
+    from reconstruct import procedural
+
+    maps = procedural.generate_batch(procedural.test_seeds(2), 16)
+    flat = maps.clone()
+    flat[:, 0:3] = torch.tensor([0.0, 0.0, 1.0]).view(1, 3, 1, 1)
+    truth_row, flat_row = map_rows("s", {"truth": maps, "flat": flat}, maps)
+    assert truth_row == "| s | truth | 0.0000 | 0.0000 | 0.0000 | 0.0000 | 0.0000 | 100 % | 100 % |"
+    cells = flat_row.split(" | ")
+    assert float(cells[2]) > 0 and cells[3:6] == ["0.0000"] * 3 and flat_row.endswith("| 0 % | 0 % |")
+    assert float(cells[6]) == pytest.approx(float(cells[2]) / 4, abs=1e-4)  # the average of the four
 
 
 def test_novel_light_errors_per_material_are_zero_for_the_truth_and_positive_for_a_wrong_one():
