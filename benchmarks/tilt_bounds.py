@@ -5,7 +5,7 @@ The shipped model predicts the x component of held-out normals far better than t
 only. This puts a number on the cause: the per-pixel Cramer-Rao bound at the truth
 (``reconstruct.identifiability``: the torch oracle's Jacobian, 1 % sensor noise with its floor, the
 weak uniform prior), split into the normal's two tilt parameters, with the other maps known
-(``normal``) or roughness unknown too (``normal + roughness``). The tilts are along the identifiability
+(``normal``), or roughness or diffuse unknown too. The tilts are along the identifiability
 study's tangents ``t1 = n x X`` and ``t2 = n x t1``, which for a near-flat normal are the world's +y
 and -x. Patterns: the shipped one, the shipped one with red replaced by a y ramp
 (``patterns.with_y_ramp``, the pattern of ``configs/experiments/pattern_y_red.toml``), the RGB ramp
@@ -33,7 +33,8 @@ from identifiability import downsampled  # noqa: E402
 
 from reconstruct import identifiability, load_model, outside_set, patterns, procedural  # noqa: E402
 
-SUBSETS = {"normal": [0, 1], "normal + roughness": [0, 1, 5]}  # columns of the Jacobian's 9 parameters
+# the unknowns, as columns of the Jacobian's 9 parameters (identifiability.PARAMETER_SLICES)
+SUBSETS = {"normal": [0, 1], "normal + roughness": [0, 1, 5], "normal + diffuse": [0, 1, 2, 3, 4]}
 TILTS = (("y", 0), ("x", 1))  # the normal's parameter columns: t1 ~ +y and t2 ~ -x near flat
 
 
@@ -73,7 +74,7 @@ def main() -> None:
              f"held-out v1 materials and the outside set's {len(sets['outside'])}, made at 128 and "
              f"area-downsampled to {args.size} x {args.size}. Cramer-Rao bound of each tilt (encoded units, RMS "
              f"over pixels; in brackets the share of pixels below {identifiability.DETERMINED}), the other maps "
-             "known or roughness unknown too. Cells: held-out / outside.", "",
+             "known, or roughness or diffuse unknown too. Cells: held-out / outside.", "",
              "| pattern | unknowns | y-tilt bound | x-tilt bound | y / x |", "|---|---|---|---|---|"]
     for name, pattern in screens.items():
         bounds = {k: tilt_bounds(maps, pattern, model.setup) for k, maps in sets.items()}
