@@ -33,9 +33,19 @@ from identifiability import downsampled  # noqa: E402
 
 from reconstruct import identifiability, load_model, outside_set, patterns, procedural  # noqa: E402
 
-# the unknowns, as columns of the Jacobian's 9 parameters (identifiability.PARAMETER_SLICES)
-SUBSETS = {"normal": [0, 1], "normal + roughness": [0, 1, 5], "normal + diffuse": [0, 1, 2, 3, 4]}
-TILTS = (("y", 0), ("x", 1))  # the normal's parameter columns: t1 ~ +y and t2 ~ -x near flat
+SUBSETS = (("normal",), ("normal", "roughness"), ("normal", "diffuse"))  # the unknown maps
+# the normal's two parameters, first in identifiability.bound_covariance's order: t1 ~ +y, t2 ~ -x near flat
+TILTS = (("y", 0), ("x", 1))
+
+
+def tilt_screens(shipped: torch.Tensor, constant: bool = True) -> dict[str, torch.Tensor]:
+    """The screens both tilt benchmarks compare: the shipped pattern, it with red a y ramp, the RGB
+    ramp and (``constant``) a constant white screen, all at the shipped pattern's size."""
+    screens = {"shipped": shipped, "shipped, red a y ramp": patterns.with_y_ramp(shipped),
+               "RGB ramp": patterns.ramp_pattern(shipped.shape[-1])}
+    if constant:
+        screens["constant white"] = torch.ones_like(shipped)
+    return screens
 
 
 def tilt_bounds(maps: torch.Tensor, pattern: torch.Tensor, setup) -> dict[str, dict[str, dict[str, float]]]:
@@ -46,15 +56,14 @@ def tilt_bounds(maps: torch.Tensor, pattern: torch.Tensor, setup) -> dict[str, d
         image = oracle.render(maps)
     white = identifiability.whitened(identifiability.local_jacobian(maps, oracle), image).double()
     out = {}
-    for subset, cols in SUBSETS.items():
-        j = white[..., cols]
-        info = j.transpose(-1, -2) @ j + torch.eye(len(cols), dtype=j.dtype) / identifiability.BOUND_PRIOR_STD ** 2
-        cov = torch.linalg.inv(info)
-        out[subset] = {}
+    for subset in SUBSETS:
+        cov = identifiability.bound_covariance(white, subset)
+        name = " + ".join(subset)
+        out[name] = {}
         for axis, col in TILTS:
             bound = cov[..., col, col].sqrt()
-            out[subset][axis] = {"rms": float(bound.pow(2).mean().sqrt()),
-                                 "determined": float((bound < identifiability.DETERMINED).float().mean())}
+            out[name][axis] = {"rms": float(bound.pow(2).mean().sqrt()),
+                               "determined": float((bound < identifiability.DETERMINED).float().mean())}
     return out
 
 
@@ -66,8 +75,7 @@ def main() -> None:
     start = time.perf_counter()
     model = load_model(None)
     shipped = model.pattern.float()
-    screens = {"shipped": shipped, "shipped, red a y ramp": patterns.with_y_ramp(shipped),
-               "RGB ramp": patterns.ramp_pattern(shipped.shape[-1]), "constant white": torch.ones_like(shipped)}
+    screens = tilt_screens(shipped)
     sets = {"held-out": downsampled(procedural.generate_batch(procedural.test_seeds(args.count), 128), args.size),
             "outside": downsampled(outside_set.outside_materials(128)[1], args.size)}
     lines = [f"Command: `python benchmarks/tilt_bounds.py --count {args.count} --size {args.size}`; {args.count} "
@@ -78,7 +86,7 @@ def main() -> None:
              "| pattern | unknowns | y-tilt bound | x-tilt bound | y / x |", "|---|---|---|---|---|"]
     for name, pattern in screens.items():
         bounds = {k: tilt_bounds(maps, pattern, model.setup) for k, maps in sets.items()}
-        for subset in SUBSETS:
+        for subset in (" + ".join(subset) for subset in SUBSETS):
             cells = []
             for axis, _ in TILTS:
                 cells.append(" / ".join(f"{bounds[k][subset][axis]['rms']:.4f} "

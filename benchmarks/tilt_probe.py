@@ -24,11 +24,12 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 from benchmarks_md import write_section
+from tilt_bounds import tilt_screens
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from reconstruct import load_model, patterns, procedural  # noqa: E402
+from reconstruct import load_model, procedural  # noqa: E402
 from reconstruct.evaluation import render_images  # noqa: E402
 
 NEIGHBOURHOOD = 7  # K: the probe's window, pixels
@@ -103,8 +104,7 @@ def main() -> None:
     start = time.perf_counter()
     model = load_model(None)
     shipped = model.pattern.float()
-    screens = {"shipped": shipped, "shipped, red a y ramp": patterns.with_y_ramp(shipped),
-               "RGB ramp": patterns.ramp_pattern(shipped.shape[-1])}
+    screens = tilt_screens(shipped, constant=False)
     train_maps = procedural.generate_batch([procedural.train_seed(i) for i in range(args.train)], 128)
     test_maps = procedural.generate_batch(procedural.test_seeds(args.count), 128)
 

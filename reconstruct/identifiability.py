@@ -427,14 +427,21 @@ def whitened(jacobian: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
     return jacobian / noise_sigma(image).permute(0, 2, 3, 1)[..., None]
 
 
+def bound_covariance(white: torch.Tensor, subset: Sequence[str]) -> torch.Tensor:
+    """Per-pixel covariance bound ``[B, H, W, P, P]`` float64 of the parameters of the maps of
+    ``subset`` (in :data:`MAPS` order, each map's :data:`PARAMETER_SLICES`), the other maps known,
+    from the whitened Jacobian ``[B, H, W, 3, 9]`` with the weak prior of :data:`BOUND_PRIOR_STD`."""
+    cols = [i for m in MAPS if m in subset for i in range(PARAMETER_SLICES[m].start, PARAMETER_SLICES[m].stop)]
+    j = white[..., cols].double()
+    info = j.transpose(-1, -2) @ j + torch.eye(len(cols), dtype=j.dtype) / BOUND_PRIOR_STD ** 2
+    return torch.linalg.inv(info)
+
+
 def cramer_rao(white: torch.Tensor, subset: Sequence[str]) -> dict[str, torch.Tensor]:
     """Per-pixel bound ``[B, H, W]`` on the encoded RMSE (per channel) of each map of ``subset``, the
     other maps known, from the whitened Jacobian ``[B, H, W, 3, 9]`` (with the weak prior of
     :data:`BOUND_PRIOR_STD`, module docstring)."""
-    cols = [i for m in MAPS if m in subset for i in range(PARAMETER_SLICES[m].start, PARAMETER_SLICES[m].stop)]
-    j = white[..., cols].double()
-    info = j.transpose(-1, -2) @ j + torch.eye(len(cols), dtype=j.dtype) / BOUND_PRIOR_STD ** 2
-    cov = torch.linalg.inv(info)
+    cov = bound_covariance(white, subset)
     out, at = {}, 0
     for m in MAPS:
         if m not in subset:
@@ -459,7 +466,8 @@ def parameter_count(subset: Sequence[str]) -> int:
 
 
 __all__ = ["Oracle", "MapParameters", "FitResult", "fit_maps", "search_start", "candidate_values",
-           "local_jacobian", "cramer_rao", "whitened", "pixel_outcomes", "height_slopes", "height_normals",
+           "local_jacobian", "bound_covariance", "cramer_rao", "whitened", "pixel_outcomes", "height_slopes",
+           "height_normals",
            "integrate_slopes", "normals_from_slopes", "slopes_from_normals", "perturbed_maps", "noise_sigma",
            "relative_image_error", "ramp_pattern", "map_subsets", "parameter_count", "encoded_parts", "MAPS",
            "PARAMETER_SLICES"]

@@ -62,14 +62,19 @@ def pattern_from_logits(logits: torch.Tensor, parametrization: str = "sigmoid") 
     return torch.sigmoid(logits)
 
 
+def _ramp(size: int) -> torch.Tensor:
+    """``[size]``: 0.05 to 1 over texel centres, so that a ramp lights every pixel."""
+    t = (torch.arange(size, dtype=torch.float32) + 0.5) / size
+    return 0.05 + 0.95 * t
+
+
 def ramp_pattern(size: int) -> torch.Tensor:
     """``[3, size, size]`` gradient illumination: red rises along the screen's x (columns), green along
     its y (from the ``-y`` edge, the last row, to the ``+y`` edge), blue constant at 1/2; both ramps from
     0.05 so every channel lights every pixel. A glossy pixel's red/blue and green/blue ratios say where
     on the screen its reflection lands (the identifiability study's third screen, and a learned
     pattern's possible start: ``PATTERN_STARTS``)."""
-    t = (torch.arange(size, dtype=torch.float32) + 0.5) / size
-    ramp = 0.05 + 0.95 * t
+    ramp = _ramp(size)
     red = ramp[None, :].expand(size, size)
     green = ramp.flip(0)[:, None].expand(size, size)
     return torch.stack([red, green, torch.full((size, size), 0.5)]).contiguous()
@@ -82,9 +87,8 @@ def with_y_ramp(pattern: torch.Tensor, channel: int = 0) -> torch.Tensor:
     green and blue split across x), so a normal's y-tilt barely changes the image; a y ramp in one
     channel makes it move a glossy pixel's colour (``benchmarks/tilt_bounds.py``)."""
     size = pattern.shape[-2]
-    t = (torch.arange(size, dtype=torch.float32) + 0.5) / size
     out = pattern.detach().clone()
-    out[channel] = (0.05 + 0.95 * t).flip(0)[:, None].expand(size, pattern.shape[-1]).to(out.dtype)
+    out[channel] = _ramp(size).flip(0)[:, None].expand(size, pattern.shape[-1]).to(out.dtype)
     return out
 
 
