@@ -1,7 +1,8 @@
 """OpenCL runtime: device choice, program build cache, buffers over host memory.
 
 The device is chosen once per process: ``LTCRENDER_DEVICE="platform substring[:device index]"``
-overrides; otherwise a PoCL platform is preferred, then any CPU, then anything. Programs are
+overrides; otherwise a PoCL platform is preferred, then any CPU, then anything, among the devices
+that can build a one-line kernel (a listed device may have no working compiler). Programs are
 built once per (source, precision) and cached. ``precision="double"`` builds the same kernel
 source with ``real`` = ``double`` for gradient and precision checks. Work is enqueued inside a
 :class:`Submission`, which serialises threads and keeps zero-copy host memory alive.
@@ -82,13 +83,46 @@ def _pick_device(cl):
         if not matches:
             found = "; ".join(f"{p.name.strip()} / {d.name.strip()}" for p, d in candidates)
             raise DeviceError(f"{DEVICE_ENV}={wanted!r} matches no OpenCL device (found: {found})")
-        return matches[int(index) if index else 0][1]
+        device = matches[int(index) if index else 0][1]
+        reason = _build_failure(cl, device)
+        if reason is not None:
+            raise DeviceError(
+                f"{DEVICE_ENV}={wanted!r} picks {device.name.strip()}, which cannot build a kernel: {reason}"
+            )
+        return device
 
     def rank(pd):
         p, d = pd
         return ("portable computing language" not in p.name.lower(), not (d.type & cl.device_type.CPU))
 
-    return sorted(candidates, key=rank)[0][1]
+    failures = []
+    for p, d in sorted(candidates, key=rank):
+        reason = _build_failure(cl, d)
+        if reason is None:
+            return d
+        failures.append(f"{p.name.strip()} {p.version.strip()} / {d.name.strip()}: {reason}")
+    raise DeviceError(
+        "no OpenCL device here can build a kernel (" + "; ".join(failures) + "). PyPI's PoCL 3.0 fails "
+        "with 'unknown target CPU' on CPUs its LLVM does not know; Debian's `apt-get install "
+        "pocl-opencl-icd` picks a kernel library per CPU and works there"
+    )
+
+
+_PROBE_SOURCE = "__kernel void probe(__global float *x) { x[get_global_id(0)] = 1.0f; }"
+
+
+def _build_failure(cl, device) -> str | None:
+    """None when ``device`` compiles a one-line kernel, else the compiler's complaint.
+
+    A device can be listed and still have no working compiler (PyPI's PoCL 3.0 on a CPU whose
+    model its LLVM does not know), so the pick tries a build instead of trusting the list.
+    """
+    try:
+        cl.Program(cl.Context([device]), _PROBE_SOURCE).build()
+    except cl.Error as exc:
+        lines = [line.strip() for line in str(exc).splitlines() if "error" in line.lower()]
+        return (lines[-1] if lines else str(exc).strip().splitlines()[0])[:200]
+    return None
 
 
 def get_runtime() -> Runtime:

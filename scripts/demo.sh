@@ -6,5 +6,6 @@ cd "$(dirname "$0")/.."
 python3 -m venv .venv
 . .venv/bin/activate
 pip install --quiet -c constraints.txt -e '.[pocl]'
+. scripts/ensure_opencl.sh
 svbrdf-run reconstruct/data/example_photo.jpg --out demo/example
 echo "open demo/example/summary.png (maps, re-render and relit views of the bundled example)"

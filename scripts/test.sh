@@ -7,4 +7,5 @@ python3 -m venv .venv
 . .venv/bin/activate
 # torch==2.13.0 (constraints.txt) is the CPU build; pyopencl[pocl] brings PoCL, the CPU OpenCL.
 pip install --quiet -c constraints.txt -e '.[dev,pocl]'
+. scripts/ensure_opencl.sh
 python -m pytest -q "$@"

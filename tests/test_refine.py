@@ -249,7 +249,12 @@ def test_a_diagonal_whitening_is_the_per_map_widths():
                                                                      prior_sigma=widths, prior_whitening=diagonal))
     # the same objective (Adam's float32 steps apart by rounding: the losses agree to 1e-4)
     assert by_widths.losses == pytest.approx(by_matrix.losses, rel=1e-4)
-    assert float((by_widths.svbrdf - by_matrix.svbrdf).abs().max()) < 2e-3
+    # and the maps too, but for the odd texel: Adam's normalised step turns a rounding difference
+    # into a whole step where a gradient is near zero (one in 10^4 texels 7e-3 apart on PoCL 3.1's
+    # AVX-512 kernels, against a mean move of 0.02 from the start)
+    apart = (by_widths.svbrdf - by_matrix.svbrdf).abs()
+    assert float(apart.mean()) < 1e-4
+    assert float((apart > 2e-3).float().mean()) < 1e-3
     # a tighter whitening keeps the maps nearer the start
     tight = refine(start, photo, pattern(), SETUP, RefineOptions(
         steps=20, time_limit=None, prior_whitening=tuple(tuple(30 * v for v in row) for row in diagonal)))
