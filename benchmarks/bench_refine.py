@@ -458,21 +458,30 @@ STUDY_CONFIGS: list[tuple[str, dict]] = [
 ]
 
 
-def study_part(args, model, header: list[str]) -> str:
-    """Why the maps do not get better, on tuning materials (module docstring)."""
+def tuning_set(model, count: int, size: int, cache: Path) -> tuple[list[int], torch.Tensor, torch.Tensor,
+                                                                     torch.Tensor]:
+    """The study's tuning materials under ``model``'s capture: their seeds, truth, exact photo and the
+    network's maps, each ``[count, C, size, size]`` float32 (C = 10, 3, 10)."""
     import bench_model
 
     from reconstruct.evaluation import resample_maps
-    from reconstruct.identifiability import encoded_parts
     from reconstruct.inference import predict_maps
 
-    size = args.study_size
-    seeds = [TUNING_SEED_START + k for k in range(args.tuning)]
+    seeds = [TUNING_SEED_START + k for k in range(count)]
     # made at the model's 128 and area-downsampled (exact renders at 128 take minutes each here)
     truth = torch.stack([resample_maps(procedural.generate(s, int(model.info.get("size", 128))), size) for s in seeds])
-    photo, _ = bench_model.exact_renders(truth, seeds, model.pattern, model.setup, model.pattern_kind, args.cache)
+    photo, _ = bench_model.exact_renders(truth, seeds, model.pattern, model.setup, model.pattern_kind, cache)
     with torch.no_grad():  # the network on each photo as svbrdf-run runs it (resampled to its size), back to size
         net = torch.stack([resample_maps(predict_maps(model, photo[k:k + 1])[0], size) for k in range(len(seeds))])
+    return seeds, truth, photo, net
+
+
+def study_part(args, model, header: list[str]) -> str:
+    """Why the maps do not get better, on tuning materials (module docstring)."""
+    from reconstruct.identifiability import encoded_parts
+
+    size = args.study_size
+    seeds, truth, photo, net = tuning_set(model, args.tuning, size, args.cache)
     lines = ["### Why the maps do not get better: a study on tuning materials", "", *header, "",
              f"{len(seeds)} training-range materials (seeds {seeds[0]}..{seeds[-1]}: none of the benchmark's, not the "
              f"outside set), made at 128 x 128 and area-downsampled to {size} x {size}, exact-rendered inputs, the "
