@@ -347,6 +347,22 @@ def parameter_rmse(e: torch.Tensor) -> dict[str, float]:
     return out
 
 
+SEEN_ROW = "share of the error the image sees"  # linear_study's rows, by label
+WIENER_LABEL = "the error's covariance (Wiener)"
+SOURCES = ("linearised image", "actual residual")  # what the linear updates are driven by
+
+
+def wiener_row(source: str) -> str:
+    """The label of linear_study's Wiener-update row driven by ``source`` (one of :data:`SOURCES`)."""
+    return f"linear update, {WIENER_LABEL}, {source}"
+
+
+def wiener_ratios(table: dict[str, dict]) -> dict[str, float]:
+    """Per source, the Wiener update's average map RMSE over the network's, from linear_study's rows
+    as a dict."""
+    return {source: table[wiener_row(source)]["average"] / table["network"]["average"] for source in SOURCES}
+
+
 def linear_study(net: torch.Tensor, truth: torch.Tensor, photo: torch.Tensor, model) -> list[tuple[str, dict]]:
     """The network's maps linearised (module docstring): rows ``(label, per-map RMSE or share)``.
 
@@ -370,7 +386,7 @@ def linear_study(net: torch.Tensor, truth: torch.Tensor, photo: torch.Tensor, mo
                     / sigma)
     rows = [("network", parameter_rmse(e))]
     seen = (torch.linalg.pinv(jw) @ jw @ e[..., None])[..., 0]
-    rows.append(("share of the error the image sees",
+    rows.append((SEEN_ROW,
                  {m: float((seen[..., PARAMETER_SLICES[m]] ** 2).sum() / (e[..., PARAMETER_SLICES[m]] ** 2).sum())
                   for m in MAPS}))
     scale = {m: v * (math.sqrt(1.5) if m == "normal" else 1) for m, v in parameter_rmse(e).items()}
@@ -383,10 +399,10 @@ def linear_study(net: torch.Tensor, truth: torch.Tensor, photo: torch.Tensor, mo
               "error scale": torch.diag(torch.tensor([scale[m] ** 2 for m in order], dtype=torch.float64)),
               "covariance": (e.reshape(-1, 9, 1) @ e.reshape(-1, 1, 9)).mean(0)}
     eye = torch.eye(3, dtype=torch.float64)
-    for source, y in (("linearised image", jw @ e[..., None]), ("actual residual", residual)):
+    for source, y in zip(SOURCES, (jw @ e[..., None], residual), strict=True):
         for name, label in (("before", f"widths {BEFORE_STUDY}"), ("shipped", f"widths {PRIOR_SIGMA} (shipped)"),
                             ("error scale", "the error's scale per map"),
-                            ("covariance", "the error's covariance (Wiener)")):
+                            ("covariance", WIENER_LABEL)):
             if name == "shipped" and tuple(PRIOR_SIGMA) == BEFORE_STUDY:
                 continue
             w = widths[name]
@@ -532,9 +548,8 @@ def study_part(args, model, header: list[str]) -> str:
                      + " | ".join(cells) + f" | {novel_light_error(maps, truth, model.setup) / net_light:.3f}x |")
         print(f"study: {label} done", file=sys.stderr, flush=True)
     table = dict(linear)
-    wiener = {source: table[f"linear update, the error's covariance (Wiener), {source}"]["average"]
-              / table["network"]["average"] for source in ("linearised image", "actual residual")}
-    seen = table["share of the error the image sees"]
+    wiener = wiener_ratios(table)
+    seen = table[SEEN_ROW]
     lines += ["", f"In short: the image sees {100 * min(seen[m] for m in MAPS):.0f} to "
               f"{100 * max(seen[m] for m in MAPS):.0f} % of each map's error; the best linear estimator, knowing the "
               f"error's covariance, would reach {wiener['linearised image']:.3f}x of the network's average map RMSE "
@@ -748,11 +763,10 @@ def limits_part(args, model, header: list[str]) -> str:
         start = time.perf_counter()
         row(kind, REGION_LABEL, region_refine(model, net, photo), photo, net_rmse, time.perf_counter() - start)
         linear = dict(linear_study(net, truth, photo, model))
-        for source in ("linearised image", "actual residual"):
-            wiener = linear[f"linear update, the error's covariance (Wiener), {source}"]
-            ratio = wiener["average"] / linear["network"]["average"]
+        for source, ratio in wiener_ratios(linear).items():
+            wiener = linear[wiener_row(source)]
             summary[f"{kind}: Wiener, {source}"] = ratio
-            lines.append(f"| {kind} | linear update, the error's covariance (Wiener), {source} (in the Jacobian's "
+            lines.append(f"| {kind} | {wiener_row(source)} (in the Jacobian's "
                          f"parameters) | {wiener['average']:.4f} ({ratio:.3f}x) | "
                          + " | ".join(f"{wiener[m]:.4f}" for m in MAPS) + " | | |")
         if kind != "exact":

@@ -23,7 +23,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from bench_refine import MAP_TARGET, MAPS, linear_study, tuning_set
+from bench_refine import MAP_TARGET, MAPS, SEEN_ROW, linear_study, tuning_set, wiener_ratios
 from bench_render import load_line, machine_lines
 from benchmarks_md import write_section
 
@@ -33,17 +33,14 @@ sys.path.insert(0, str(ROOT))
 from reconstruct import load_model  # noqa: E402
 
 SECTION = "refine-bound"
-WIENER = "linear update, the error's covariance (Wiener), {}"
-SEEN = "share of the error the image sees"
 
 
 def bound_row(label: str, rows: list[tuple[str, dict]]) -> str:
     """One table row of a model's linear study: network error per map, share seen per map, the
     Wiener update's average from the linearised image and the actual residual (x the network's)."""
     table = dict(rows)
-    net, seen = table["network"], table[SEEN]
-    ratios = [table[WIENER.format(source)]["average"] / net["average"] for source in ("linearised image",
-                                                                                      "actual residual")]
+    net, seen = table["network"], table[SEEN_ROW]
+    ratios = wiener_ratios(table).values()
     return (f"| {label} | " + " | ".join(f"{net[m]:.4f}" for m in MAPS) + f" | {net['average']:.4f} | "
             + " / ".join(f"{100 * seen[m]:.0f}" for m in MAPS) + " % | "
             + " | ".join(f"{r:.3f}x" for r in ratios) + " |")
