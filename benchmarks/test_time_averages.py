@@ -79,27 +79,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cache", type=Path, default=Path("/tmp/bench_cache"))
     p.add_argument("--no-write", action="store_true")
     args = p.parse_args(argv)
-    torch.manual_seed(0)
     models = [load_model(path) for path in args.models]
     base = models[0]
     for path, model in zip(args.models[1:], models[1:], strict=True):
         if not torch.equal(model.pattern, base.pattern) or not model.setup.same_geometry(base.setup):
             raise SystemExit(f"{path}: its pattern or setup differs from the base model's "
                              "(an ensemble needs one capture)")
-    variants = ["mirrored pass alone", "mean of the pass and the mirrored pass"]
-    if len(models) > 1:
-        variants.append(f"ensemble of the {len(models)} models")
     rows = []
     for key, (names, maps) in material_sets(args.count, args.v2_count, int(base.info.get("size", 128))).items():
         images, _ = exact_inputs(base, maps, names, args.cache, args.adaptive)
         pred = predict_batched(base, images)
         mirrored = mirrored_prediction(base, images)
-        preds = [mirrored, mean_maps([pred, mirrored])]
+        variants = {"mirrored pass alone": mirrored,
+                    "mean of the pass and the mirrored pass": mean_maps([pred, mirrored])}
         if len(models) > 1:
-            preds.append(mean_maps([pred] + [predict_batched(m, images) for m in models[1:]]))
+            variants[f"ensemble of the {len(models)} models"] = mean_maps(
+                [pred] + [predict_batched(m, images) for m in models[1:]])
         reference = per_material_average(pred, maps)
         rows.append(f"| {key} | base model | {map_rmse(pred, maps)['average']:.4f} | | |")
-        for label, variant in zip(variants, preds, strict=True):
+        for label, variant in variants.items():
             scores = per_material_average(variant, maps)
             mean, half, n = paired_difference(reference, scores)
             rows.append(f"| {key} | {label} | {map_rmse(variant, maps)['average']:.4f} | {mean:+.4f} +- {half:.4f} "
