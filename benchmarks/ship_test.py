@@ -83,6 +83,18 @@ def map_rows(key: str, preds: dict[str, torch.Tensor], maps: torch.Tensor) -> li
     return rows
 
 
+def per_material_rows(names: list, preds: dict[str, torch.Tensor], maps: torch.Tensor) -> list[str]:
+    """Table rows, one a material: both models' average map RMSE, their difference and each map's
+    difference (candidate - shipped), so a set's mean shows which materials and maps move it."""
+    rows = []
+    for k, name in enumerate(names):
+        s, c = (map_rmse(preds[label][k:k + 1], maps[k:k + 1]) for label in ("shipped", "candidate"))
+        rows.append(f"| {name} | {s['average']:.4f} | {c['average']:.4f} | {c['average'] - s['average']:+.4f} | "
+                    + " | ".join(f"{c[m] - s[m]:+.4f}" for m in ("normal", "diffuse", "roughness", "specular"))
+                    + " |")
+    return rows
+
+
 def ship_decision(differences: dict[str, torch.Tensor]) -> tuple[bool, str]:
     """Whether a candidate ships, from each set's per-material ``candidate - shipped`` differences
     (keys :data:`HELD_OUT` and :data:`OUTSIDE`), and why, in words."""
@@ -130,6 +142,8 @@ def main() -> None:
             scores[key][label] = per_material_average(pred, maps)
             relit[key][label] = per_material_relight(pred, maps, model.setup)
         pooled += map_rows(key, preds, maps)
+        if key == OUTSIDE:
+            outside_rows = per_material_rows(names, preds, maps)
     differences = {k: s["candidate"] - s["shipped"] for k, s in scores.items()}
     ships, why = ship_decision(differences)
     lines = [f"Command: `python benchmarks/ship_test.py --candidate {args.candidate}"
@@ -149,7 +163,11 @@ def main() -> None:
               "Not part of the decision: each map's RMSE pooled over the set (as bench_model reports it) and "
               "the share of the normal's x- and y-tilt each model explains (`metrics.normal_tilt_rmse`):", "",
               "| set | model | normal | diffuse | roughness | specular | average | x-tilt explained "
-              "| y-tilt explained |", "|---|---|---|---|---|---|---|---|---|", *pooled]
+              "| y-tilt explained |", "|---|---|---|---|---|---|---|---|---|", *pooled, "",
+              "Not part of the decision: the outside set per material, average map RMSE and each map's "
+              "difference (candidate - shipped):", "",
+              "| outside material | shipped | candidate | difference | normal | diffuse | roughness | specular |",
+              "|---|---|---|---|---|---|---|---|", *outside_rows]
     text = f"## Ship test: {args.title}, paired per material\n\n" + "\n".join(lines)
     print(text)
     write_section(ROOT / "BENCHMARKS.md", args.section, text)

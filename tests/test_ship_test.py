@@ -9,7 +9,15 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from ship_test import HELD_OUT, OUTSIDE, map_rows, paired_rows, per_material_relight, ship_decision  # noqa: E402
+from ship_test import (  # noqa: E402
+    HELD_OUT,
+    OUTSIDE,
+    map_rows,
+    paired_rows,
+    per_material_relight,
+    per_material_rows,
+    ship_decision,
+)
 
 from reconstruct.metrics import paired_difference  # noqa: E402
 
@@ -112,3 +120,17 @@ def test_novel_light_errors_per_material_are_zero_for_the_truth_and_positive_for
     wrong[1, 3:6] = (wrong[1, 3:6] * 0.5).clamp(0, 1)
     errors = per_material_relight(wrong, maps, CaptureSetup())
     assert errors.shape == (2,) and errors[0] == 0 and errors[1] > 0.01
+
+
+def test_per_material_rows_show_which_map_of_which_material_moved():
+    from reconstruct import procedural
+
+    maps = procedural.generate_batch([700_000_000, 700_000_001], 16)
+    maps[1, 6] = 0.4
+    candidate = maps.clone()
+    candidate[1, 6] = 0.5  # the second material's roughness (stored linear) off by 0.1, nothing else
+    rows = per_material_rows(["a", "b"], {"shipped": maps, "candidate": candidate}, maps)
+    cells = [[c.strip() for c in row.strip("|").split("|")] for row in rows]
+    assert cells[0] == ["a", "0.0000", "0.0000", "+0.0000", "+0.0000", "+0.0000", "+0.0000", "+0.0000"]
+    assert cells[1][0] == "b" and cells[1][6] == "+0.1000" and cells[1][4:6] + cells[1][7:] == ["+0.0000"] * 3
+    assert float(cells[1][3]) == pytest.approx(0.025, abs=2e-4)  # the average of the four maps' RMSE
