@@ -8,10 +8,14 @@ whatever a photo's material really is. This counts, per roughness band, the pixe
 generator's training draws (``--seeds`` training seeds under each ``--families``, at ``--size``)
 and of the frozen outside set (for reference, not tuned on), and their specular albedo (the grey
 mean of its linear RGB): its mean and the shares below 0.06 (a dielectric's F0), from 0.06 to 0.2,
-and from 0.2 (metals, partial metals, strong coatings). Writes the section
+and from 0.2 (metals, partial metals, strong coatings). With ``--models 'LABEL=PATH' ...``, also
+what each model answers there: on the outside materials with pixels rougher than 0.7, the mean of
+the specular it predicts on those pixels from their exact render under its own capture (the cached
+inputs of ``bench_model.exact_inputs``). Writes the section
 <!-- rough-prior:begin --> ... <!-- rough-prior:end --> of BENCHMARKS.md.
 
-    python benchmarks/rough_prior.py [--seeds 300] [--size 64] [--families v1 v2] [--no-write]
+    python benchmarks/rough_prior.py [--seeds 300] [--size 64] [--families v1 v2]
+                                     [--models 'LABEL=PATH' ...] [--cache /tmp/bench_cache] [--no-write]
 """
 
 from __future__ import annotations
@@ -54,11 +58,45 @@ def band_rows(label: str, maps: torch.Tensor) -> list[str]:
     return rows
 
 
+def rough_specular(maps: torch.Tensor, pred: torch.Tensor, threshold: float = ROUGHNESS_BANDS[-1][0]) -> list:
+    """Per material of ``maps`` / ``pred`` (``[B, 10, H, W]``): the true and the predicted specular's
+    mean (grey) over its pixels rougher than ``threshold`` by the truth, or None where it has none."""
+    out = []
+    for truth, guess in zip(maps, pred, strict=True):
+        rough = truth[6] >= threshold
+        out.append(None if not rough.any() else
+                   (float(truth[7:10].mean(dim=0)[rough].mean()), float(guess[7:10].mean(dim=0)[rough].mean())))
+    return out
+
+
+def model_rows(models: list[str], cache: Path) -> list[str]:
+    """The outside-set table's rows: per material with rough pixels, the truth's specular there and
+    each model's answer, from exact inputs at the model's size."""
+    from bench_model import exact_inputs
+
+    from reconstruct import load_model
+    from reconstruct.evaluation import predict_batched
+
+    answers, truth, names = {}, None, None
+    for item in models:
+        label, path = item.split("=", 1)
+        model = load_model(path)
+        names, maps = outside_set.outside_materials(int(model.info.get("size", 128)))
+        images, _ = exact_inputs(model, maps, names, cache, True)
+        pairs = rough_specular(maps, predict_batched(model, images))
+        truth = [None if p is None else p[0] for p in pairs]
+        answers[label] = [None if p is None else p[1] for p in pairs]
+    return [f"| {name} | {truth[k]:.3f} | " + " | ".join(f"{answers[label][k]:.3f}" for label in answers) + " |"
+            for k, name in enumerate(names) if truth[k] is not None]
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=300, help="training seeds drawn under each generator")
     p.add_argument("--size", type=int, default=64)
     p.add_argument("--families", nargs="+", default=["v1", "v2"])
+    p.add_argument("--models", nargs="*", default=[], help="LABEL=PATH: models whose answers are listed")
+    p.add_argument("--cache", type=Path, default=Path("/tmp/bench_cache"))
     p.add_argument("--no-write", action="store_true")
     args = p.parse_args()
     rows = []
@@ -69,14 +107,24 @@ def main() -> None:
     names, outside = outside_set.outside_materials(args.size)
     rows += band_rows(f"outside set ({len(names)} materials, reference only)", outside)
     lo, hi = SPECULAR_EDGES
+    models_flag = " --models " + " ".join(args.models) if args.models else ""
     text = "\n".join([
         "## What the generator says a rough pixel's specular is (`benchmarks/rough_prior.py`)", "",
         f"Command: `python benchmarks/rough_prior.py --seeds {args.seeds} --size {args.size} --families "
-        f"{' '.join(args.families)}`. Pixels per roughness band and, of a band's pixels, the specular albedo "
+        f"{' '.join(args.families)}{models_flag}`. Pixels per roughness band and, of a band's pixels, the specular "
+        "albedo "
         "(grey mean of its linear RGB): its mean and its shares by value. The squared map loss makes the "
         "network answer a pixel whose specular the photo does not tell with the band's mean.", "",
         f"| draws | roughness | pixels | specular mean | below {lo} | {lo} to {hi} | from {hi} |",
         "|---|---|---|---|---|---|---|", *rows])
+    if args.models:
+        labels = [item.split("=", 1)[0] for item in args.models]
+        text += "\n".join([
+            "", "", f"What the models answer on the outside materials' pixels rougher than {ROUGHNESS_BANDS[-1][0]} "
+            "(exact inputs, adaptive form): the mean specular there, true and predicted. Models: "
+            + "; ".join(f"`{item}`" for item in args.models) + ".", "",
+            "| outside material | truth | " + " | ".join(labels) + " |",
+            "|---|---|" + "---|" * len(labels), *model_rows(args.models, args.cache)])
     print(text)
     if not args.no_write:
         write_section(ROOT / "BENCHMARKS.md", SECTION, text)

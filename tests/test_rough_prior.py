@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import pytest
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -35,3 +36,17 @@ def test_roughness_one_falls_in_the_last_band():
     maps = torch.zeros(1, 10, 2, 2)
     maps[:, 6] = 1.0
     assert cells(band_rows("x", maps)[-1])[2] == "100 %"
+
+
+def test_rough_specular_averages_over_the_truths_rough_pixels_only():
+    from rough_prior import rough_specular
+
+    maps = torch.zeros(2, 10, 2, 2)
+    maps[0, 6] = torch.tensor([[0.9, 0.9], [0.1, 0.1]])  # rough top row
+    maps[0, 7:10] = 0.04
+    pred = maps.clone()
+    pred[0, 7:10, 0] = 0.2  # wrong on the rough pixels ...
+    pred[0, 7:10, 1] = 0.9  # ... and, ignored, on the glossy ones
+    out = rough_specular(maps, pred)
+    assert out[1] is None  # no rough pixel
+    assert out[0][0] == pytest.approx(0.04) and out[0][1] == pytest.approx(0.2)
