@@ -6,7 +6,7 @@ the model's own pattern and setup, at the model's resolution; per-map RMSE on en
 novel point lights (sRGB-encoded, clamped). Beside the model, two image-free references: the mean
 maps of training materials, and on the outside set (``reconstruct.outside_set``, all of it) the
 best constant material for that set (``baselines.best_constant_material``), the figure its target
-is stated against.
+is stated against; the same three rows for the second frozen outside set (``reconstruct.outside_set_b``).
 
 Per family: the held-out seeds under today's generator (v1) split by what their layers are
 (dielectric only, metal only, both: the metal/dielectric decision is where one image leaves the
@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from ltcrender.exact import render_exact_adaptive, render_point_light  # noqa: E402
-from reconstruct import baselines, load_model, outside_set, procedural  # noqa: E402
+from reconstruct import baselines, load_model, outside_set, outside_set_b, procedural  # noqa: E402
 from reconstruct.encoding import MAP_SLICES, encode_svbrdf  # noqa: E402
 from reconstruct.evaluation import predict_batched, render_images  # noqa: E402
 from reconstruct.identifiability import relative_image_error  # noqa: E402
@@ -221,6 +221,8 @@ def main() -> None:
     exact_seconds = time.perf_counter() - start
     start = time.perf_counter()
     outside_exact, outside_cached = exact_inputs(model, outside, names, Path(args.cache), args.adaptive)
+    names_b, outside_b = outside_set_b.outside_materials_b(size)
+    outside_b_exact, _ = exact_inputs(model, outside_b, names_b, Path(args.cache), args.adaptive)
     outside_seconds = time.perf_counter() - start
     online = render_images(maps, model.pattern, model.setup, "ltc", kind=model.pattern_kind)
     pred_exact = predict_batched(model, exact)
@@ -242,7 +244,15 @@ def main() -> None:
                 baselines.predict_mean_maps(mean, outside), outside, model.setup, model, outside_exact),
             row("outside set, the true maps (the online renderer's own error)", outside, outside, model.setup,
                 model, outside_exact)]
+    constant_b = baselines.best_constant_material(outside_b)
+    rows += [row("outside set B, model, exact-rendered inputs", predict_batched(model, outside_b_exact), outside_b,
+                 model.setup, model, outside_b_exact),
+             row("outside set B, best constant material for the set (no image)",
+                 baselines.predict_mean_maps(constant_b, outside_b), outside_b, model.setup, model, outside_b_exact),
+             row(f"outside set B, mean maps ({MEAN_MAPS_MATERIALS} training materials, no image)",
+                 baselines.predict_mean_maps(mean, outside_b), outside_b, model.setup, model, outside_b_exact)]
     ratio = rows[4][1]["average"] / rows[5][1]["average"]
+    ratio_b = rows[8][1]["average"] / rows[9][1]["average"]
     held_out_mean = baselines.predict_mean_maps(mean, maps)
     family_lines = group_table("Held-out, today's generator (v1), by layers (exact-rendered inputs):",
                                [material_group(info) for _, info in drawn], pred_exact, held_out_mean, maps)
@@ -295,6 +305,8 @@ def main() -> None:
                                          f"{100 * t['explained']:.0f} % explained)" for axis, t in tilt.items())
                   for name, tilt in tilts) + "."]
     lines += [""] + family_lines
+    lines += ["", f"Outside set B (`reconstruct/outside_set_b.py`, written 2026-12-24, not part of any decision "
+              f"before it): the model's average map RMSE is {ratio_b:.2f}x the best constant material's."]
     lines += ["", f"Outside set: the model's average map RMSE is {ratio:.2f}x the best constant material's "
               "(issue 15's target: <= 0.8x, then 0.5x). Per material (average map RMSE):", "",
               "| outside material | model | best constant | mean maps |", "|---|---|---|---|"]

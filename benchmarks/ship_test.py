@@ -6,7 +6,9 @@ cached in ``--cache``), and each material's average map RMSE is paired between t
 - the held-out procedural seeds under today's generator (v1), ``--count`` of them;
 - the first ``--v2-count`` held-out seeds under the widened generator (v2), its non-classic draws only
   (a classic v2 draw is the v1 material of the seed, bitwise, already in the first set);
-- the frozen outside set (``reconstruct.outside_set``), all of it.
+- the frozen outside set (``reconstruct.outside_set``), all of it;
+- the second frozen outside set (``reconstruct.outside_set_b``, written 2026-12-24), reported beside
+  and not part of the decision (the rule was fixed before it existed).
 
 A candidate ships when its mean paired difference is below zero on the held-out materials of both
 generators taken together and on the outside set, and no set shows it worse beyond its 95 % interval.
@@ -35,23 +37,26 @@ sys.path.insert(0, str(ROOT))
 
 from bench_model import exact_inputs, per_material_average, relight_rmse  # noqa: E402
 
-from reconstruct import load_model, outside_set, procedural  # noqa: E402
+from reconstruct import load_model, outside_set, outside_set_b, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
 from reconstruct.metrics import map_rmse, normal_tilt_rmse, paired_difference  # noqa: E402
 
 HELD_OUT = ("held-out v1", "held-out v2 (non-classic)")  # the sets pooled for the held-out decision
 OUTSIDE = "outside set"
+OUTSIDE_B = "outside set B"  # reported, not part of the decision
 
 
 def material_sets(count: int, v2_count: int, size: int) -> dict[str, tuple[list, torch.Tensor]]:
-    """Per set (:data:`HELD_OUT`, then :data:`OUTSIDE`): its material names and maps ``[B, 10, size, size]``."""
+    """Per set (:data:`HELD_OUT`, :data:`OUTSIDE`, then :data:`OUTSIDE_B`): its material names and maps
+    ``[B, 10, size, size]``."""
     seeds = procedural.test_seeds(count)
     v2 = [(seed, *procedural.generate_with_info(seed, size, "v2")) for seed in procedural.test_seeds(v2_count)]
     v2 = [(seed, maps) for seed, maps, info in v2 if info["family"] != "classic"]
     names, outside = outside_set.outside_materials(size)
+    names_b, outside_b = outside_set_b.outside_materials_b(size)
     return {HELD_OUT[0]: (seeds, procedural.generate_batch(seeds, size)),
             HELD_OUT[1]: ([f"{seed} (v2)" for seed, _ in v2], torch.stack([m for _, m in v2])),
-            OUTSIDE: (names, outside)}
+            OUTSIDE: (names, outside), OUTSIDE_B: (names_b, outside_b)}
 
 
 def per_material_relight(pred: torch.Tensor, maps: torch.Tensor, setup) -> torch.Tensor:
@@ -97,13 +102,13 @@ def per_material_rows(names: list, preds: dict[str, torch.Tensor], maps: torch.T
 
 def ship_decision(differences: dict[str, torch.Tensor]) -> tuple[bool, str]:
     """Whether a candidate ships, from each set's per-material ``candidate - shipped`` differences
-    (keys :data:`HELD_OUT` and :data:`OUTSIDE`), and why, in words."""
+    (keys :data:`HELD_OUT` and :data:`OUTSIDE`; any other set is ignored), and why, in words."""
     def interval(d: torch.Tensor) -> tuple[float, float]:
         mean, half_width, _ = paired_difference(torch.zeros_like(d), d)
         return mean, half_width
 
     held_mean, held_half = interval(torch.cat([differences[k] for k in HELD_OUT]))
-    intervals = {k: interval(d) for k, d in differences.items()}
+    intervals = {k: interval(differences[k]) for k in (*HELD_OUT, OUTSIDE)}
     outside_mean = intervals[OUTSIDE][0]
     worse = [k for k, (mean, half_width) in intervals.items() if mean - half_width > 0]
     ships = held_mean < 0 and outside_mean < 0 and not worse
@@ -134,6 +139,7 @@ def main() -> None:
     scores: dict[str, dict[str, torch.Tensor]] = {}
     relit: dict[str, dict[str, torch.Tensor]] = {}
     pooled: list[str] = []
+    outside_rows: dict[str, list[str]] = {}
     for key, (names, maps) in sets.items():
         scores[key], relit[key], preds = {}, {}, {}
         for label, model in (("shipped", shipped), ("candidate", candidate)):
@@ -142,8 +148,8 @@ def main() -> None:
             scores[key][label] = per_material_average(pred, maps)
             relit[key][label] = per_material_relight(pred, maps, model.setup)
         pooled += map_rows(key, preds, maps)
-        if key == OUTSIDE:
-            outside_rows = per_material_rows(names, preds, maps)
+        if key in (OUTSIDE, OUTSIDE_B):
+            outside_rows[key] = per_material_rows(names, preds, maps)
     differences = {k: s["candidate"] - s["shipped"] for k, s in scores.items()}
     ships, why = ship_decision(differences)
     lines = [f"Command: `python benchmarks/ship_test.py --candidate {args.candidate}"
@@ -164,10 +170,11 @@ def main() -> None:
               "the share of the normal's x- and y-tilt each model explains (`metrics.normal_tilt_rmse`):", "",
               "| set | model | normal | diffuse | roughness | specular | average | x-tilt explained "
               "| y-tilt explained |", "|---|---|---|---|---|---|---|---|---|", *pooled, "",
-              "Not part of the decision: the outside set per material, average map RMSE and each map's "
+              "Not part of the decision: the two outside sets per material, average map RMSE and each map's "
               "difference (candidate - shipped):", "",
               "| outside material | shipped | candidate | difference | normal | diffuse | roughness | specular |",
-              "|---|---|---|---|---|---|---|---|", *outside_rows]
+              "|---|---|---|---|---|---|---|---|", *outside_rows[OUTSIDE],
+              f"| *{OUTSIDE_B}* | | | | | | | |", *outside_rows[OUTSIDE_B]]
     text = f"## Ship test: {args.title}, paired per material\n\n" + "\n".join(lines)
     print(text)
     write_section(ROOT / "BENCHMARKS.md", args.section, text)

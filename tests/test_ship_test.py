@@ -12,6 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from ship_test import (  # noqa: E402
     HELD_OUT,
     OUTSIDE,
+    OUTSIDE_B,
     map_rows,
     paired_rows,
     per_material_relight,
@@ -134,3 +135,12 @@ def test_per_material_rows_show_which_map_of_which_material_moved():
     assert cells[0] == ["a", "0.0000", "0.0000", "+0.0000", "+0.0000", "+0.0000", "+0.0000", "+0.0000"]
     assert cells[1][0] == "b" and cells[1][6] == "+0.1000" and cells[1][4:6] + cells[1][7:] == ["+0.0000"] * 3
     assert float(cells[1][3]) == pytest.approx(0.025, abs=2e-4)  # the average of the four maps' RMSE
+
+
+def test_the_second_outside_set_is_reported_but_not_part_of_the_decision():
+    differences = {HELD_OUT[0]: torch.tensor([-0.01, -0.02, -0.005], dtype=torch.float64),
+                   HELD_OUT[1]: torch.tensor([-0.01, 0.0], dtype=torch.float64),
+                   OUTSIDE: torch.tensor([-0.003, -0.001, 0.001], dtype=torch.float64)}
+    ships, why = ship_decision(differences)
+    worse_b = {**differences, OUTSIDE_B: torch.tensor([0.05, 0.06, 0.05], dtype=torch.float64)}
+    assert ship_decision(worse_b) == (ships, why) and ships
