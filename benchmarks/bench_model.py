@@ -315,7 +315,8 @@ def main() -> None:
         lines.append(f"| {name} | {map_rmse(pred_outside[k:k + 1], one)['average']:.4f} | "
                      f"{map_rmse(baselines.predict_mean_maps(constant, one), one)['average']:.4f} | "
                      f"{map_rmse(baselines.predict_mean_maps(mean, one), one)['average']:.4f} |")
-    text = (f"## Trained model on the held-out set ({len(seeds)} materials) and the outside set\n\n"
+    which = "" if args.model is None else f" (step {model.info.get('steps', '?')}, not the shipped one)"
+    text = (f"## Trained model{which} on the held-out set ({len(seeds)} materials) and the outside sets\n\n"
             + "\n".join(lines))
     print(text)
     write_section(ROOT / "BENCHMARKS.md", args.section, text)
