@@ -43,6 +43,7 @@ def band_rows(label: str, maps: torch.Tensor) -> list[str]:
     :data:`SPECULAR_EDGES`."""
     roughness = maps[:, 6].reshape(-1)
     specular = maps[:, 7:10].mean(dim=1).reshape(-1)
+    lo, hi = SPECULAR_EDGES
     rows = []
     for low, high in ROUGHNESS_BANDS:
         inside = (roughness >= low) & (roughness < high)
@@ -51,7 +52,6 @@ def band_rows(label: str, maps: torch.Tensor) -> list[str]:
         if s.numel() == 0:
             rows.append(f"| {label} | {band} | 0 % | | | | |")
             continue
-        lo, hi = SPECULAR_EDGES
         shares = [(s < lo).double().mean(), ((s >= lo) & (s < hi)).double().mean(), (s >= hi).double().mean()]
         rows.append(f"| {label} | {band} | {100 * float(inside.double().mean()):.0f} % | {float(s.mean()):.3f} | "
                     + " | ".join(f"{100 * float(x):.0f} %" for x in shares) + " |")

@@ -11,7 +11,8 @@ a dielectric there, only hedged), paired per material against the maps as predic
 
 The rule's two thresholds were fixed on the sets the question came from (held-out v1 seeds 0..95,
 v2 non-classic, the first outside set) and then judged once on sets that played no part: held-out
-v1 seeds ``--fresh-from`` onwards and the second outside set (``reconstruct.outside_set_b``).
+v1 seeds ``--fresh-from`` onwards and the second outside set (``reconstruct.outside_set_b``, as
+``ship_test.material_sets`` draws it).
 A what-if, not a change of ``svbrdf-run``: it sizes a change of the training prior. Writes the
 section <!-- rough-snap:begin --> ... <!-- rough-snap:end --> of BENCHMARKS.md.
 
@@ -32,7 +33,7 @@ from ship_test import OUTSIDE_B, material_sets
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from reconstruct import load_model, outside_set_b, procedural  # noqa: E402
+from reconstruct import load_model, procedural  # noqa: E402
 from reconstruct.evaluation import predict_batched  # noqa: E402
 from reconstruct.metrics import map_rmse, paired_difference  # noqa: E402
 
@@ -82,15 +83,14 @@ def main() -> None:
         images, _ = exact_inputs(model, maps, names, cache, True)
         return predict_batched(model, images)
 
-    rows = []
-    for key, (names, maps) in material_sets(args.count, args.count // 2, size).items():
-        if key != OUTSIDE_B:
-            rows.append(snap_row(f"{key} (the rule fixed on it)", predicted(names, maps), maps))
+    sets = material_sets(args.count, args.count // 2, size)
+    names_b, maps_b = sets.pop(OUTSIDE_B)  # judged once, below
+    rows = [snap_row(f"{key} (the rule fixed on it)", predicted(names, maps), maps)
+            for key, (names, maps) in sets.items()]
     fresh = procedural.test_seeds(args.fresh_from + args.fresh_count)[args.fresh_from:]
     fresh_maps = procedural.generate_batch(fresh, size)
     rows.append(snap_row(f"held-out v1, seeds {fresh[0]}..{fresh[-1]} (judged once)", predicted(fresh, fresh_maps),
                          fresh_maps))
-    names_b, maps_b = outside_set_b.outside_materials_b(size)
     rows.append(snap_row("outside set B (judged once)", predicted(names_b, maps_b), maps_b))
     text = "\n".join([
         "## The specular hedge on rough dielectrics, undone at test time: a what-if (`benchmarks/rough_snap.py`)",
